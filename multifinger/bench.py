@@ -1,0 +1,92 @@
+"""Speed benchmark of the scene: bare Bullet stepping vs the scene's own stepping, gripper closed on an object."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+import numpy as np
+import pybullet as pb
+
+from multifinger.config import SceneConfig
+from multifinger.scene import GraspScene
+
+
+def _machine() -> str:
+    return f"{platform.machine()} {os.cpu_count()} cpu, {platform.processor() or platform.system()}, python {platform.python_version()}"
+
+
+def grasp_pose(scene: GraspScene, object_id: int, seed: int) -> None:
+    """Reset on ``object_id`` and close the gripper on it (the benchmark's steady state)."""
+    st = scene.reset(object_id, seed=seed)
+    c = st.centre_m
+    h = float(np.clip(c[2] + 0.08, scene.config.wrist_height_min_m, scene.config.wrist_height_max_m))
+    scene.move_wrist(c[0], c[1], 0.22, 0.0)
+    scene.move_wrist(c[0], c[1], h, 0.0)
+    scene.command_fingers([0.2] * 4)
+    scene.advance(1.0)
+
+
+def bench_scene(object_ids=(300, 450, 550, 900), seconds_per_object: float = 5.0, repeats: int = 3,
+                config: SceneConfig | None = None) -> dict:
+    """Measure raw and scene steps per second with the gripper closed on each object; medians over repeats."""
+    scene = GraspScene(config)
+    dt = scene.dt
+    n = int(round(seconds_per_object / dt))
+    raw, ours, active = [], [], []
+    for _ in range(repeats):
+        for oid in object_ids:
+            grasp_pose(scene, oid, seed=oid)
+            state = pb.saveState(physicsClientId=scene.client)
+            t = time.perf_counter()
+            for _ in range(n):
+                pb.stepSimulation(physicsClientId=scene.client)
+            raw.append(n / (time.perf_counter() - t))
+            pb.restoreState(state, physicsClientId=scene.client)
+            pb.removeState(state, physicsClientId=scene.client)
+            # the scene's stepping in 0.1 s control periods with full read-outs each period:
+            # "hold" re-sends unchanged commands (the servos' targets stay put, as raw stepping does);
+            # "active" changes the wrist height and finger commands every period (IK + servo updates).
+            periods = int(round(seconds_per_object / 0.1))
+            c = scene.object_state().centre_m
+            h0 = scene.wrist_pose()[0][2]
+            for mode, store in (("hold", ours), ("active", active)):
+                t = time.perf_counter()
+                for k in range(periods):
+                    wiggle = 0.0005 * (k % 2) if mode == "active" else 0.0
+                    scene.command_wrist(c[0], c[1], h0 + wiggle, 0.0)
+                    scene.command_fingers([0.2 + 2 * wiggle] * 4)
+                    scene.advance(0.1)
+                    scene.curvature_torsion()
+                    scene.tip_positions()
+                    scene.object_state()
+                store.append(periods * int(round(0.1 / dt)) / (time.perf_counter() - t))
+    scene.close()
+    raw_sps, scene_sps, active_sps = float(np.median(raw)), float(np.median(ours)), float(np.median(active))
+    return {
+        "raw_steps_per_s": round(raw_sps, 1),
+        "scene_steps_per_s": round(scene_sps, 1),
+        "real_time_factor": round(scene_sps * dt, 2),
+        "raw_real_time_factor": round(raw_sps * dt, 2),
+        "overhead_pct": round(100.0 * (raw_sps / scene_sps - 1.0), 1),
+        "active_steps_per_s": round(active_sps, 1),
+        "active_real_time_factor": round(active_sps * dt, 2),
+        "active_overhead_pct": round(100.0 * (raw_sps / active_sps - 1.0), 1),
+        "time_step_s": dt,
+        "objects": list(object_ids),
+        "repeats": repeats,
+        "machine": _machine(),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Print a table, then one JSON line."""
+    res = bench_scene()
+    print(f"{'metric':<24}{'value':>12}")
+    for k in ("raw_steps_per_s", "scene_steps_per_s", "real_time_factor", "raw_real_time_factor", "overhead_pct",
+              "active_steps_per_s", "active_real_time_factor", "active_overhead_pct"):
+        print(f"{k:<24}{res[k]:>12}")
+    print(json.dumps(res))
+    return res

@@ -1,0 +1,133 @@
+"""Typed configuration of the simulation core, with units in the names and a source for each default.
+
+Every number that shapes the physics lives here, so that an experiment is described by one
+``SceneConfig`` (which is hashable and printable).  Sources:
+
+* "paper"  — Vatsal & George, *Augmenting Vision-Based Grasp Plans for Soft Robotic Grippers
+  using RL* (the text in ``shared/seed``);
+* "notes §N" — ``shared/reference-notes.md`` (the TM5-700 URDF, SoMo finger data, PyBullet
+  measurements on this kind of machine);
+* "ours" — a choice of this project where the paper is silent, with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from multifinger.camera import CameraIntrinsics
+
+
+def _check_positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive finite number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Bullet engine settings (notes §2: Dantzig LCP at 1/120 s was the fast, stable choice)."""
+
+    time_step_s: float = 1.0 / 120.0  # notes §2: 1/120 s kept lift success with 2x the speed of 1/240
+    solver_iterations: int = 5  # notes §2: Dantzig, 5 iterations, 21x real time, same lift count
+    dantzig_solver: bool = True  # notes §2: the iterative default never let a free finger settle
+    gravity_mps2: float = -9.81
+    deterministic_overlapping_pairs: bool = True  # ours: reproducible contact ordering
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "time_step_s", "solver_iterations")
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """TM5-700 arm: kinematics and masses from Techman's nominal URDF (notes §1)."""
+
+    base_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ours: on the table top
+    # Home pose used to seed IK: elbow up, wrist pointing down (ours; found by FK, see arm.py).
+    joint_position_gain: float = 0.3  # ours: PyBullet POSITION_CONTROL error-reduction gain
+    joint_velocity_gain: float = 1.0
+    wrist_speed_mps: float = 0.30  # ours: Cartesian speed of the interpolated wrist set-point
+    wrist_yaw_speed_radps: float = 3.0  # ours: below J6's 225 deg/s (notes §1)
+    ik_every_steps: int = 4  # ours: IK + motor update rate = 30 Hz at 1/120 s physics steps
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "joint_position_gain", "joint_velocity_gain", "wrist_speed_mps",
+                        "wrist_yaw_speed_radps", "ik_every_steps")
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """The four-finger soft gripper (paper Sec. III-A, Fig. 3; finger model after SoMo, notes §2).
+
+    Compliance model: every joint is a PyBullet position servo with a torque limit.  Under the
+    Dantzig solver such a servo holds its reference rigidly until the contact torque reaches the
+    limit and then yields at constant torque (notes §2).  Bending joints follow the finger
+    command; side (twist) joints hold 0 and yield sideways when an object pushes them.
+    """
+
+    palm_side_m: float = 0.06  # ours: paper Fig. 3b dims are not in the text; 6 cm cube (notes §2 lift rig)
+    palm_mass_kg: float = 0.20  # ours
+    segments_per_finger: int = 10  # paper Sec. III-A: ten segments and a spherical tip
+    segment_length_m: float = 0.0095  # ours: 10 segments + tip = 10.3 cm, clears the table at h = 11 cm
+    segment_thickness_m: float = 0.015  # notes §2 lift rig: ~1.5 x 2 x 1 cm boxes
+    segment_width_m: float = 0.020
+    segment_mass_kg: float = 0.003  # notes §2: ~3 g (SoMo 2.94 g)
+    tip_radius_m: float = 0.008  # notes §2: ~10 mm spheres in the measured rig; SoMo 15 mm at larger scale
+    tip_mass_kg: float = 0.004  # notes §2
+    alternating_axes: bool = True  # notes §2 / SoMo: bend and side joints alternate along the finger
+    lateral_friction: float = 0.8  # paper Sec. III-A
+    restitution: float = 0.7  # paper Sec. III-A
+    bend_torque_limit_nm: float = 0.15  # ours, tuned: 0.06 (notes §2) held 5/20 in the lift test, 0.15 held 12/20
+    side_torque_limit_nm: float = 0.04  # ours: yields under grasp loads, so twist is observable
+    joint_speed_radps: float = 1.0  # notes §2
+    servo_position_gain: float = 0.2  # notes §2
+    servo_velocity_gain: float = 1.0  # notes §2
+    command_min_rad: float = -0.4  # ours: bend reference per bending joint; paper uses ±0.2
+    command_max_rad: float = 0.4
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "palm_side_m", "palm_mass_kg", "segments_per_finger", "segment_length_m",
+                        "segment_thickness_m", "segment_width_m", "segment_mass_kg", "tip_radius_m",
+                        "tip_mass_kg", "bend_torque_limit_nm", "side_torque_limit_nm", "joint_speed_radps",
+                        "servo_position_gain", "servo_velocity_gain")
+        if not self.command_min_rad < 0 < self.command_max_rad:
+            raise ValueError(
+                f"command range must contain 0, got [{self.command_min_rad}, {self.command_max_rad}]"
+            )
+
+    @property
+    def finger_length_m(self) -> float:
+        """Root joint to the far side of the tip sphere, straight finger."""
+        return self.segments_per_finger * self.segment_length_m + self.tip_radius_m
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """The table-top scene: table, pick and place regions, camera, timings."""
+
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)  # notes §5: D435 at 640x480
+    pick_centre_m: tuple[float, float] = (0.45, -0.15)  # ours: inside the TM5-700's 0.7 m reach
+    pick_half_size_m: float = 0.05  # ours: objects are dropped within ±5 cm of the pick centre
+    target_centre_m: tuple[float, float] = (0.45, 0.20)  # ours: red region 35 cm from the pick centre
+    target_half_size_m: float = 0.08  # ours: 16 cm square red region
+    capture_height_m: float = 0.35  # ours: camera (palm) height for the single image per episode
+    drop_height_m: float = 0.03  # ours: gap between the object's lowest point and the table at the drop
+    settle_time_s: float = 1.0  # ours: enough for the 4-8 cm objects to come to rest (see tests)
+    wrist_height_min_m: float = 0.11  # paper Eq. 8: h in [11, 20] cm above the table
+    wrist_height_max_m: float = 0.20
+    workspace_radius_m: float = 1.0  # ours: an object beyond this from the arm base has left the scene
+    max_joint_speed_radps: float = 200.0  # ours: 3 g fingertips flick at up to ~50 rad/s on impact; divergence is far faster
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "pick_half_size_m", "target_half_size_m", "capture_height_m", "drop_height_m",
+                        "settle_time_s", "wrist_height_min_m", "wrist_height_max_m", "workspace_radius_m",
+                        "max_joint_speed_radps")
+        if self.wrist_height_min_m >= self.wrist_height_max_m:
+            raise ValueError(
+                f"wrist_height_min_m ({self.wrist_height_min_m}) must be below wrist_height_max_m "
+                f"({self.wrist_height_max_m})"
+            )

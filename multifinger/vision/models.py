@@ -1,0 +1,198 @@
+"""GG-CNN (RSS 2018) and GG-CNN2 (IJRR 2019) generative grasping networks.
+
+Both map a ``(B, 1, 300, 300)`` normalised depth crop to four ``(B, 1, 300, 300)`` maps:
+grasp quality, cos 2θ, sin 2θ and width (opening / 150 px).  The attribute names reproduce the
+state-dict keys of the authors' code base so that their published state dicts load unchanged:
+
+* :class:`GGCNN`  – ``conv1..conv3``, ``convt1..convt3`` and the four ``*_output`` heads
+  (62,420 parameters).
+* :class:`GGCNN2` – one ``features`` :class:`torch.nn.Sequential` (convolutions at indices
+  0, 2, 5, 7, 10, 12, 15, 18) plus the four 1×1 ``*_output`` heads (66,676 parameters).
+
+Layer shapes follow reference-notes §4; the implementation here is our own.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+__all__ = ["GGCNN", "GGCNN2", "HEAD_NAMES", "count_parameters", "build_model"]
+
+#: The four output heads, in the order ``forward`` returns them.
+HEAD_NAMES = ("pos_output", "cos_output", "sin_output", "width_output")
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable scalars in ``model``."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def _transposed_conv_subpixel(x, weight, bias, stride: int, padding: int, output_padding: int):
+    """``conv_transpose2d`` rewritten as an ordinary convolution followed by a pixel shuffle.
+
+    For a transposed convolution whose kernel ``k`` is a multiple of its stride ``s`` every output
+    phase ``(r_y, r_x)`` is an ordinary ``(k/s)×(k/s)`` correlation of the input with a subset of the
+    (flipped) kernel taps.  Stacking the ``s²`` phases as channels and pixel-shuffling gives exactly
+    the transposed convolution; on CPU this is about 3× faster than ``nn.ConvTranspose2d`` for
+    GG-CNN's last 16→32, k9, s3 layer.  Gradients flow to the original ``(Cin, Cout, k, k)`` weight.
+    """
+    cin, cout, k, k2 = weight.shape
+    s = stride
+    if k != k2 or k % s:
+        raise ValueError(f"sub-pixel rewrite needs a square kernel divisible by the stride, got {k}x{k2}/{s}")
+    n = k // s
+    # weight[ci, co, s*j + r_y, s*l + r_x]; tap j sits at input offset -j, i.e. correlation index n-1-j
+    w6 = weight.reshape(cin, cout, n, s, n, s).flip(2).flip(4)
+    wc = w6.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, n, n)
+    z = F.conv2d(x, wc, bias.repeat_interleave(s * s), padding=n - 1)
+    z = F.pixel_shuffle(z, s)
+    h_out = (x.shape[-2] - 1) * s - 2 * padding + k + output_padding
+    w_out = (x.shape[-1] - 1) * s - 2 * padding + k + output_padding
+    return z[..., padding : padding + h_out, padding : padding + w_out]
+
+
+def _heads_2x2_gemm(x: torch.Tensor, heads) -> tuple[torch.Tensor, ...]:
+    """Evaluate several ``Cin→1``, 2×2, stride-1 heads at once as one GEMM plus four shifted sums."""
+    w = torch.cat([h.weight for h in heads], 0)  # (4, C, 2, 2)
+    b = torch.cat([h.bias for h in heads], 0)
+    nh, c = w.shape[0], w.shape[1]
+    wm = w.permute(2, 3, 0, 1).reshape(4 * nh, c)  # rows ordered (dy, dx, head)
+    bsz, _, hgt, wid = x.shape
+    z = torch.matmul(x.permute(0, 2, 3, 1), wm.t()).view(bsz, hgt, wid, 2, 2, nh)
+    out = z[:, :-1, :-1, 0, 0] + z[:, :-1, 1:, 0, 1] + z[:, 1:, :-1, 1, 0] + z[:, 1:, 1:, 1, 1] + b
+    out = out.permute(0, 3, 1, 2)
+    return tuple(out[:, i : i + 1] for i in range(nh))
+
+
+def _check_input(x: torch.Tensor) -> None:
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"expected a torch.Tensor of shape (B, 1, H, W), got {type(x).__name__}")
+    if x.ndim != 4 or x.shape[1] != 1:
+        raise ValueError(f"expected a depth batch of shape (B, 1, H, W), got {tuple(x.shape)}")
+    if not torch.is_floating_point(x):
+        raise TypeError(f"expected a floating-point depth batch, got dtype {x.dtype}")
+
+
+class _FourHeads(nn.Module):
+    """Shared helpers: the four heads and the loss used in training."""
+
+    def _heads(self, feats: torch.Tensor):
+        return tuple(getattr(self, name)(feats) for name in HEAD_NAMES)
+
+    @staticmethod
+    def loss(pred, target) -> tuple[torch.Tensor, dict[str, float]]:
+        """Sum of the four per-map MSE losses (GG-CNN's training loss).
+
+        ``pred`` and ``target`` are 4-tuples (quality, cos 2θ, sin 2θ, width) of equal shapes.
+        """
+        parts = {n: F.mse_loss(p, t) for n, p, t in zip(("pos", "cos", "sin", "width"), pred, target)}
+        total = parts["pos"] + parts["cos"] + parts["sin"] + parts["width"]
+        return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+class GGCNN(_FourHeads):
+    """The original fully-convolutional GG-CNN (Morrison, Corke & Leitner, RSS 2018).
+
+    Encoder ``300 → 100 → 50 → 25`` with strided convolutions, decoder ``25 → 50 → 100 → 301``
+    with transposed convolutions (``output_padding=1``), and 2×2 heads that return ``300 × 300``.
+    """
+
+    def __init__(self, input_channels: int = 1) -> None:
+        super().__init__()
+        enc = [(input_channels, 32, 9, 3, 3), (32, 16, 5, 2, 2), (16, 8, 3, 2, 1)]
+        dec = [(8, 8, 3, 2, 1), (8, 16, 5, 2, 2), (16, 32, 9, 3, 3)]
+        for i, (cin, cout, k, s, p) in enumerate(enc, start=1):
+            setattr(self, f"conv{i}", nn.Conv2d(cin, cout, kernel_size=k, stride=s, padding=p))
+        for i, (cin, cout, k, s, p) in enumerate(dec, start=1):
+            setattr(
+                self,
+                f"convt{i}",
+                nn.ConvTranspose2d(cin, cout, kernel_size=k, stride=s, padding=p, output_padding=1),
+            )
+        for name in HEAD_NAMES:
+            setattr(self, name, nn.Conv2d(32, 1, kernel_size=2))
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for m in self.modules():
+            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+                nn.init.xavier_uniform_(m.weight, gain=1.0)
+
+    def forward(self, x: torch.Tensor):
+        """Fast path: mathematically identical to :meth:`forward_reference` (see module notes)."""
+        _check_input(x)
+        for layer in (self.conv1, self.conv2, self.conv3, self.convt1, self.convt2):
+            x = F.relu(layer(x))
+        t = self.convt3
+        x = _transposed_conv_subpixel(
+            x.contiguous(memory_format=torch.channels_last),
+            t.weight, t.bias, t.stride[0], t.padding[0], t.output_padding[0],
+        )
+        return _heads_2x2_gemm(F.relu(x), [getattr(self, n) for n in HEAD_NAMES])
+
+    def forward_reference(self, x: torch.Tensor):
+        """Straightforward layer-by-layer evaluation with ``nn.ConvTranspose2d`` (slow on CPU)."""
+        _check_input(x)
+        for layer in (self.conv1, self.conv2, self.conv3, self.convt1, self.convt2, self.convt3):
+            x = F.relu(layer(x))
+        return self._heads(x)
+
+
+class GGCNN2(_FourHeads):
+    """GG-CNN2 (Morrison, Corke & Leitner, IJRR 2019): dilated convolutions and bilinear upsampling.
+
+    ``features`` is a plain :class:`~torch.nn.Sequential` so its indices match the published
+    state dicts: two 16-channel conv pairs with 2×2 max-pooling (300 → 150 → 75), two dilated
+    32-channel 5×5 convolutions (dilation 2 and 4), and two ×2 bilinear upsamplings each
+    followed by a 3×3, 16-channel convolution (75 → 150 → 300).
+    """
+
+    def __init__(
+        self,
+        input_channels: int = 1,
+        filter_sizes: tuple[int, int, int, int] = (16, 16, 32, 16),
+        l3_k_size: int = 5,
+        dilations: tuple[int, int] = (2, 4),
+    ) -> None:
+        super().__init__()
+        f0, f1, f2, f3 = filter_sizes
+        layers: list[nn.Module] = []
+
+        def conv(cin, cout, k, dilation=1):
+            layers.append(nn.Conv2d(cin, cout, kernel_size=k, padding=(k // 2) * dilation, dilation=dilation))
+            layers.append(nn.ReLU(inplace=True))
+
+        conv(input_channels, f0, 11)  # 0
+        conv(f0, f0, 5)  # 2
+        layers.append(nn.MaxPool2d(kernel_size=2, stride=2))  # 4
+        conv(f0, f1, 5)  # 5
+        conv(f1, f1, 5)  # 7
+        layers.append(nn.MaxPool2d(kernel_size=2, stride=2))  # 9
+        conv(f1, f2, l3_k_size, dilations[0])  # 10
+        conv(f2, f2, l3_k_size, dilations[1])  # 12
+        layers.append(nn.UpsamplingBilinear2d(scale_factor=2))  # 14
+        conv(f2, f3, 3)  # 15
+        layers.append(nn.UpsamplingBilinear2d(scale_factor=2))  # 17
+        conv(f3, f3, 3)  # 18
+        self.features = nn.Sequential(*layers)
+        for name in HEAD_NAMES:
+            setattr(self, name, nn.Conv2d(f3, 1, kernel_size=1))
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.xavier_uniform_(m.weight, gain=1.0)
+
+    def forward(self, x: torch.Tensor):
+        _check_input(x)
+        return self._heads(self.features(x))
+
+
+def build_model(arch: str = "ggcnn") -> nn.Module:
+    """Construct an untrained network by name (``"ggcnn"`` or ``"ggcnn2"``)."""
+    key = arch.lower().replace("-", "").replace("_", "")
+    if key == "ggcnn":
+        return GGCNN()
+    if key == "ggcnn2":
+        return GGCNN2()
+    raise ValueError(f"unknown architecture {arch!r}; expected 'ggcnn' or 'ggcnn2'")
