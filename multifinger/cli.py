@@ -7,6 +7,7 @@ Heavy imports (torch, torchrl) happen inside the sub-commands that need them, so
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 
@@ -36,18 +37,16 @@ def build_parser() -> argparse.ArgumentParser:
     lt.add_argument("--objects", type=int, default=20, help="number of test objects (default 20)")
     lt.set_defaults(func=_lift)
 
-    try:  # sub-commands contributed by later modules register themselves here
-        from agents import cli as agents_cli
+    from agents import cli as agents_cli
 
-        agents_cli.register(sub)
-    except ImportError:
-        pass
-    try:
-        from multifinger.vision import cli as vision_cli
-
+    agents_cli.register(sub)
+    try:  # the vision sub-commands
+        vision_cli = importlib.import_module("multifinger.vision.cli")
+    except ModuleNotFoundError as exc:
+        if exc.name != "multifinger.vision.cli":
+            raise
+    else:
         vision_cli.register(sub)
-    except ImportError:
-        pass
     return p
 
 

@@ -30,7 +30,7 @@ class PhysicsConfig:
     """Bullet engine settings (notes §2: Dantzig LCP at 1/120 s was the fast, stable choice)."""
 
     time_step_s: float = 1.0 / 120.0  # notes §2: 1/120 s kept lift success with 2x the speed of 1/240
-    solver_iterations: int = 5  # notes §2: Dantzig, 5 iterations, 21x real time, same lift count
+    solver_iterations: int = 10  # ours: with 5 (notes §2) the free fingers did not settle at low arm poses
     dantzig_solver: bool = True  # notes §2: the iterative default never let a free finger settle
     gravity_mps2: float = -9.81
     deterministic_overlapping_pairs: bool = True  # ours: reproducible contact ordering
@@ -79,7 +79,7 @@ class GripperConfig:
     lateral_friction: float = 0.8  # paper Sec. III-A
     restitution: float = 0.7  # paper Sec. III-A
     bend_torque_limit_nm: float = 0.15  # ours, tuned: 0.06 (notes §2) held 5/20 in the lift test, 0.15 held 12/20
-    side_torque_limit_nm: float = 0.04  # ours: yields under grasp loads, so twist is observable
+    side_torque_limit_nm: float = 0.08  # ours, tuned: yields under grasp loads (twist observable); 0.04 held 28/50, 0.08 32/50
     joint_speed_radps: float = 1.0  # notes §2
     servo_position_gain: float = 0.2  # notes §2
     servo_velocity_gain: float = 1.0  # notes §2

@@ -127,6 +127,7 @@ class GraspScene:
         self._wrist_target = np.array([x, y, cfg.capture_height_m, 0.0])
         self._wrist_setpoint = self._wrist_target.copy()
         self._wrist_dirty = False
+        self._wrist_speed = self.config.arm.wrist_speed_mps
         self._step_count = 0
 
     # ------------------------------------------------------------------ episode
@@ -159,8 +160,14 @@ class GraspScene:
         return self.initial_object_state
 
     # ------------------------------------------------------------------ commands
-    def command_wrist(self, x_m: float, y_m: float, h_m: float, yaw_rad: float) -> None:
-        """Set the wrist target: palm-bottom position (x, y, height above the table) and yaw (rad)."""
+    def command_wrist(self, x_m: float, y_m: float, h_m: float, yaw_rad: float, speed_mps: float | None = None) -> None:
+        """Set the wrist target: palm-bottom position (x, y, height above the table) and yaw (rad).
+
+        ``speed_mps`` overrides the Cartesian speed of the interpolated set-point for this motion.
+        """
+        if speed_mps is not None and not (math.isfinite(speed_mps) and speed_mps > 0):
+            raise ValueError(f"speed_mps must be positive and finite, got {speed_mps}")
+        self._wrist_speed = self.config.arm.wrist_speed_mps if speed_mps is None else float(speed_mps)
         vals = np.array([x_m, y_m, h_m, yaw_rad], dtype=float)
         if np.array_equal(vals, self._wrist_target):
             return
@@ -185,7 +192,7 @@ class GraspScene:
         sp, tg = self._wrist_setpoint, self._wrist_target
         d = tg[:3] - sp[:3]
         dist = float(np.linalg.norm(d))
-        max_d = cfg.wrist_speed_mps * dt
+        max_d = self._wrist_speed * dt
         sp[:3] = tg[:3] if dist <= max_d else sp[:3] + d * (max_d / dist)
         dyaw = tg[3] - sp[3]
         max_y = cfg.wrist_yaw_speed_radps * dt
@@ -221,9 +228,10 @@ class GraspScene:
         pos, _ = self.arm.tool_pose()
         return bool(np.linalg.norm(pos - self._wrist_target[:3]) < tol_m)
 
-    def move_wrist(self, x_m: float, y_m: float, h_m: float, yaw_rad: float, timeout_s: float = 3.0) -> bool:
+    def move_wrist(self, x_m: float, y_m: float, h_m: float, yaw_rad: float, timeout_s: float = 3.0,
+                   speed_mps: float | None = None) -> bool:
         """Command the wrist and simulate until it arrives (True) or ``timeout_s`` passes (False)."""
-        self.command_wrist(x_m, y_m, h_m, yaw_rad)
+        self.command_wrist(x_m, y_m, h_m, yaw_rad, speed_mps)
         t = 0.0
         while t < timeout_s:
             self.advance(0.05)

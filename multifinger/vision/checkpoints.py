@@ -49,7 +49,7 @@ _CLASS_MAP = {
     ("multifinger.vision.models", "GGCNN"): GGCNN,
     ("multifinger.vision.models", "GGCNN2"): GGCNN2,
 }
-_ALLOWED_BUILTINS = {"set", "frozenset", "slice", "list", "dict", "tuple", "int", "float", "bool", "getattr"}
+_ALLOWED_BUILTINS = {"set", "frozenset", "slice", "list", "dict", "tuple", "int", "float", "bool"}
 
 
 class CheckpointError(ValueError):
@@ -63,8 +63,10 @@ class _RestrictedUnpickler(pickle.Unpickler):
             return cls
         if module == "collections" and name == "OrderedDict":
             return OrderedDict
-        if module == "builtins" and name in _ALLOWED_BUILTINS:
-            return super().find_class(module, name)
+        if module in ("builtins", "__builtin__") and name in _ALLOWED_BUILTINS:
+            import builtins
+
+            return getattr(builtins, name)
         if module == "torch" or module.startswith("torch."):
             return super().find_class(module, name)
         raise pickle.UnpicklingError(f"refusing to unpickle {module}.{name}: not a torch/GG-CNN class")

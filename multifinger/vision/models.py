@@ -29,7 +29,7 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
-def _transposed_conv_subpixel(x, weight, bias, stride: int, padding: int, output_padding: int):
+def _transposed_conv_subpixel(x, weight, bias, stride: int, padding: int, output_padding: int, relu: bool = False):
     """``conv_transpose2d`` rewritten as an ordinary convolution followed by a pixel shuffle.
 
     For a transposed convolution whose kernel ``k`` is a multiple of its stride ``s`` every output
@@ -47,6 +47,8 @@ def _transposed_conv_subpixel(x, weight, bias, stride: int, padding: int, output
     w6 = weight.reshape(cin, cout, n, s, n, s).flip(2).flip(4)
     wc = w6.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, n, n)
     z = F.conv2d(x, wc, bias.repeat_interleave(s * s), padding=n - 1)
+    if relu:  # ReLU commutes with the shuffle and the crop; doing it first avoids a copy
+        z = z.relu_()
     z = F.pixel_shuffle(z, s)
     h_out = (x.shape[-2] - 1) * s - 2 * padding + k + output_padding
     w_out = (x.shape[-1] - 1) * s - 2 * padding + k + output_padding
@@ -128,9 +130,9 @@ class GGCNN(_FourHeads):
         t = self.convt3
         x = _transposed_conv_subpixel(
             x.contiguous(memory_format=torch.channels_last),
-            t.weight, t.bias, t.stride[0], t.padding[0], t.output_padding[0],
+            t.weight, t.bias, t.stride[0], t.padding[0], t.output_padding[0], relu=True,
         )
-        return _heads_2x2_gemm(F.relu(x), [getattr(self, n) for n in HEAD_NAMES])
+        return _heads_2x2_gemm(x, [getattr(self, n) for n in HEAD_NAMES])
 
     def forward_reference(self, x: torch.Tensor):
         """Straightforward layer-by-layer evaluation with ``nn.ConvTranspose2d`` (slow on CPU)."""

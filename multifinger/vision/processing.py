@@ -142,7 +142,8 @@ def postprocess_maps(
     ``angle = ½·atan2(sin, cos)`` lies in (−π/2, π/2]; ``width_px = width × 150``.  With ``blur``
     the maps are Gaussian-filtered with σ = 2 (quality), 2 (angle) and 1 (width).
     """
-    maps = [np.asarray(m, dtype=np.float32).squeeze() for m in (pos, cos, sin, width)]
+    maps = [np.asarray(m, dtype=np.float32) for m in (pos, cos, sin, width)]
+    maps = [m.reshape(m.shape[-2:]) if m.ndim > 2 and all(n == 1 for n in m.shape[:-2]) else m for m in maps]
     shapes = {m.shape for m in maps}
     if len(shapes) != 1 or maps[0].ndim != 2:
         raise ValueError(f"the four network maps must share one 2-D shape, got {[m.shape for m in maps]}")

@@ -1,0 +1,88 @@
+"""The policy interface of the test protocol, and the registry that builds policies by name.
+
+A policy runs the *grasp phase* of an episode on a :class:`~multifinger.task.PickPlaceTask`; the
+evaluator then runs the shared scripted place and judges success.  Two kinds exist:
+
+* scripted policies override :meth:`Policy.grasp` directly (the baseline synergy);
+* learned policies subclass :class:`ActionPolicy` and only implement :meth:`ActionPolicy.act`;
+  its ``grasp`` applies the paper's freeze rule (Sec. V): actions are taken until the object is
+  5 cm up or 50 steps have passed, and the last action then stays in force.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Callable
+
+import numpy as np
+
+from multifinger.task import PickPlaceTask
+
+
+class Policy:
+    """Base class: ``grasp(task)`` runs the grasp phase of the current episode."""
+
+    name = "policy"
+
+    def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
+        """Run the grasp phase; return once the action is frozen."""
+        raise NotImplementedError
+
+
+class ActionPolicy(Policy):
+    """A policy that maps observations to normalised actions in [-1, 1]^6."""
+
+    def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """One action for observation ``obs``."""
+        raise NotImplementedError
+
+    def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
+        """Act until the freeze rule fires (object 5 cm up or the step budget spent)."""
+        obs = task.observation()
+        while not task.should_freeze():
+            obs, *_ = task.step(self.act(obs, rng))
+
+
+class RandomPolicy(ActionPolicy):
+    """Uniform random actions (a floor for every comparison)."""
+
+    name = "random"
+
+    def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """A uniform sample of the action box."""
+        return rng.uniform(-1.0, 1.0, 6).astype(np.float32)
+
+
+_REGISTRY: dict[str, Callable[..., Policy]] = {}
+
+
+def register_policy(name: str, factory: Callable[..., Policy]) -> None:
+    """Make ``factory(**kwargs)`` available to the evaluator as ``name``."""
+    _REGISTRY[name] = factory
+
+
+def policy_names() -> list[str]:
+    """Names the evaluator accepts."""
+    _load_builtin()
+    return sorted(_REGISTRY)
+
+
+def make_policy(name: str, **kwargs) -> Policy:
+    """Build the policy ``name``; unknown names raise with the list of valid ones."""
+    _load_builtin()
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown policy {name!r}; expected one of {sorted(_REGISTRY)}")
+    return _REGISTRY[name](**kwargs)
+
+
+def _load_builtin() -> None:
+    if "baseline" in _REGISTRY:
+        return
+    from agents import baseline  # noqa: F401  (registers itself)
+
+    register_policy("random", lambda **_: RandomPolicy())
+    try:
+        importlib.import_module("agents.learned")  # registers sac/masac/isac loaders (needs torch)
+    except ModuleNotFoundError as exc:  # learned policies are optional until their module exists
+        if exc.name != "agents.learned":
+            raise

@@ -1,0 +1,147 @@
+"""Task layer and evaluator: action map, observation layout, success judgement, statistics, folders."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agents.evaluation import EvalSpec, bootstrap_ci, episode_seed, evaluate, summarise, wilson_ci
+from multifinger.task import PickPlaceTask, TaskConfig, grasp_to_wrist_yaw, judge_success, observation_names
+
+TARGET = (0.45, 0.20)
+
+
+def judge(**kw):
+    base = dict(lifted_m=0.10, carried_lift_m=0.10, final_xy=TARGET, on_table=True, touching_gripper=False,
+                final_z_m=0.001, target_centre=TARGET, target_half_size=0.08)
+    base.update(kw)
+    return judge_success(**base)
+
+
+def test_success_inside_region():
+    assert judge() == (True, "success")
+    assert judge(final_xy=(TARGET[0] + 0.079, TARGET[1] - 0.079))[0]
+
+
+def test_outside_region():
+    assert judge(final_xy=(TARGET[0] + 0.081, TARGET[1])) == (False, "outside_target")
+    assert judge(final_xy=(0.45, -0.15)) == (False, "outside_target")
+
+
+def test_never_lifted_even_if_in_region():
+    # an object pushed (knocked) into the region without a lift is not a pick-and-place
+    assert judge(lifted_m=0.01) == (False, "not_lifted")
+
+
+def test_dropped_before_target():
+    assert judge(carried_lift_m=0.0) == (False, "dropped_before_target")
+
+
+def test_not_resting_on_table():
+    assert judge(on_table=False, touching_gripper=True) == (False, "stuck_to_gripper")
+    assert judge(on_table=False) == (False, "not_on_table")
+    assert judge(final_z_m=0.05) == (False, "not_on_table")
+
+
+def test_grasp_to_wrist_yaw_symmetry():
+    # fingers sit at 45° + 90° k: a closing axis along +x needs the gripper turned by -45° = 45° mod 90°
+    assert grasp_to_wrist_yaw(0.0) == pytest.approx(math.pi / 4)
+    assert grasp_to_wrist_yaw(math.pi / 4) == pytest.approx(0.0)
+    for y in np.linspace(0, math.pi, 7):
+        assert 0.0 <= grasp_to_wrist_yaw(y) < math.pi / 2
+
+
+def test_wilson_hand_values():
+    lo, hi = wilson_ci(5, 10)
+    # Wilson interval for p = 0.5, n = 10, z = 1.96: 0.5 ± 0.2685 (hand-computed)
+    assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
+    assert wilson_ci(0, 10)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_bootstrap_ci_brackets_mean_and_shrinks():
+    rng = np.random.default_rng(1)
+    small = (rng.random((20, 5)) < 0.4).astype(float)
+    big = (rng.random((400, 5)) < 0.4).astype(float)
+    lo_s, hi_s = bootstrap_ci(small)
+    lo_b, hi_b = bootstrap_ci(big)
+    assert lo_s <= small.mean() <= hi_s and lo_b <= big.mean() <= hi_b
+    assert (hi_b - lo_b) < (hi_s - lo_s)
+    assert bootstrap_ci(np.ones((10, 5))) == (1.0, 1.0)
+
+
+def test_summary_counts():
+    spec = EvalSpec(policy="baseline")
+    recs = [{"object_id": o, "repeat": r, "success": (o + r) % 2 == 0, "reason": "success" if (o + r) % 2 == 0
+             else "not_lifted", "duration_s": 1.0} for o in range(4) for r in range(2)]
+    s = summarise(recs, spec)
+    assert s["episodes"] == 8 and s["mean_success"] == 0.5
+    assert s["per_repeat_success"] == {"0": 0.5, "1": 0.5}
+    assert s["failure_reasons"] == {"not_lifted": 4, "success": 4}
+
+
+def test_episode_seeds_distinct_and_stable():
+    seeds = {episode_seed(0, r, o) for r in range(5) for o in range(0, 1000, 10)}
+    assert len(seeds) == 500
+    assert episode_seed(0, 3, 40) == episode_seed(0, 3, 40)
+
+
+def test_unknown_policy_and_split(tmp_path):
+    with pytest.raises(ValueError, match="unknown policy 'nope'.*baseline"):
+        evaluate(EvalSpec(policy="nope"), tmp_path / "a", progress=False)
+    with pytest.raises(ValueError, match="unknown split 'val'"):
+        evaluate(EvalSpec(policy="baseline", split="val"), tmp_path / "b", progress=False)
+
+
+@pytest.fixture(scope="module")
+def task():
+    t = PickPlaceTask(TaskConfig(planner="geometric"))
+    yield t
+    t.scene.close()
+
+
+def test_action_map_ranges(task):
+    h, phi, f = task.action_to_command([-1, -1, -1, -1, -1, -1])
+    assert (h, phi) == pytest.approx((0.11, 0.0)) and np.allclose(f, -0.4)
+    h, phi, f = task.action_to_command([1, 1, 1, 1, 1, 1])
+    assert (h, phi) == pytest.approx((0.20, math.pi / 2)) and np.allclose(f, 0.4)
+    h, _, f = task.action_to_command([5, 0, 0, 0, 0, 0])  # clipped
+    assert h == pytest.approx(0.20) and np.allclose(f, 0.0)
+    a = np.array([0.3, -0.2, 0.1, 0.5, -0.7, 0.9])
+    assert np.allclose(task.command_to_action(*task.action_to_command(a)), a, atol=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        task.action_to_command([0, 0, 0])
+    with pytest.raises(ValueError, match="finite"):
+        task.action_to_command([0, 0, np.nan, 0, 0, 0])
+
+
+def test_observation_layout_and_reward(task):
+    obs, info = task.reset(300, seed=3)
+    names = observation_names()
+    assert obs.shape == (len(names),) == (103,) and obs.dtype == np.float32
+    pos, yaw = task.scene.wrist_pose()
+    assert obs[names.index("wrist_x")] == pytest.approx(pos[0], abs=1e-6)
+    assert obs[names.index("grasp0_q")] == pytest.approx(task.grasps[0].quality, abs=1e-6)
+    # fingers commanded straight: curvature far below a closed finger's (f = 0.2 -> about 10 1/m)
+    k0 = names.index("kappa_f0_s0")
+    assert np.all(np.abs(obs[k0:k0 + 40]) < 4.0)
+    assert np.all(np.abs(obs[k0 + 40:]) <= 200.0)  # torsion clipped to the documented bound
+    # the reward equals Eq. 9 computed by hand from the scene's read-outs
+    tips, c = task.scene.tip_positions(), task.scene.object_state().centre_m
+    hand = sum(5 * math.exp(-np.linalg.norm(t - c)) for t in tips)
+    assert task.reward() == pytest.approx(hand, rel=1e-9)
+    obs2, r, term, trunc, info = task.step(np.zeros(6))
+    assert info["step"] == 1 and not term and not trunc
+
+
+def test_evaluate_end_to_end_and_refuses_mixing(tmp_path):
+    spec = EvalSpec(policy="baseline", repeats=1, limit=2, planner="geometric")
+    s = evaluate(spec, tmp_path, progress=False)
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 2 and s["episodes"] == 2
+    assert {json.loads(x)["object_id"] for x in lines} == {0, 10}
+    again = evaluate(spec, tmp_path, progress=False)  # resume: nothing re-run
+    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 2
+    assert again["mean_success"] == s["mean_success"]
+    with pytest.raises(ValueError, match="different evaluation"):
+        evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path, progress=False)
