@@ -65,6 +65,14 @@ def observation_names(n_segments: int = 10) -> list[str]:
     return names
 
 
+def observation_bounds(n_segments: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Per-slot (low, high) of S: positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200."""
+    low = [-1.0, -1.0, -math.pi] + [-1.0, -1.0, 0.0, 0.0] * NUM_GRASPS
+    high = [1.0, 1.0, math.pi] + [1.0, 1.0, math.pi, 1.0] * NUM_GRASPS
+    n = 2 * NUM_FINGERS * n_segments
+    return (np.array(low + [-KT_CLIP] * n, np.float32), np.array(high + [KT_CLIP] * n, np.float32))
+
+
 def grasp_to_wrist_yaw(closing_axis_yaw_rad: float) -> float:
     """Gripper yaw in [0, π/2) putting fingers 0 and 2 on the grasp's closing axis (square symmetry)."""
     return float(np.mod(closing_axis_yaw_rad - math.pi / 4, math.pi / 2))
@@ -132,7 +140,7 @@ class PickPlaceTask:
         self.grasps = list(self.planner.plan(self.frame, NUM_GRASPS))[:NUM_GRASPS]
         self.grasp_array[:] = 0.0
         for i, g in enumerate(self.grasps):
-            self.grasp_array[i] = (g.x_m, g.y_m, g.yaw_rad, g.quality)
+            self.grasp_array[i] = (g.x_m, g.y_m, g.yaw_rad, min(max(g.quality, 0.0), 1.0))  # Q clipped to [0, 1]
         if self.grasps:
             gx, gy, yaw = self.grasps[0].x_m, self.grasps[0].y_m, grasp_to_wrist_yaw(self.grasps[0].yaw_rad)
         else:  # nothing graspable seen: stay over the capture point (documented fallback)
@@ -171,7 +179,7 @@ class PickPlaceTask:
         pos, yaw = self.scene.wrist_pose()
         kappa, tau = self.scene.curvature_torsion()
         return np.concatenate([
-            [pos[0], pos[1], yaw],
+            np.clip([pos[0], pos[1]], -1.0, 1.0), [yaw],
             self.grasp_array.reshape(-1),
             np.clip(kappa, -KT_CLIP, KT_CLIP).reshape(-1),
             np.clip(tau, -KT_CLIP, KT_CLIP).reshape(-1),

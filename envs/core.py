@@ -1,0 +1,91 @@
+"""What both env facades share: object choice, seeding, train/test modes, rendering.
+
+The physics lives in :class:`multifinger.scene.GraspScene` and the episode logic in
+:class:`multifinger.task.PickPlaceTask`; this module only decides *which* episode runs and how it
+ends, so the Gymnasium and PettingZoo envs cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from multifinger.objects import get_entry, load_split
+from multifinger.task import PickPlaceTask, TaskConfig
+
+MODES = ("train", "test")
+
+
+class EpisodeDriver:
+    """Chooses objects, seeds the scene, steps the task and ends episodes by mode."""
+
+    def __init__(self, split: str = "train", object_ids: Sequence[int] | None = None, mode: str = "train",
+                 task_config: TaskConfig | None = None, planner=None) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; expected one of {list(MODES)}")
+        if object_ids is not None:
+            ids = [int(i) for i in object_ids]
+            if not ids:
+                raise ValueError("object_ids must not be empty")
+            for i in ids:
+                get_entry(i)  # raises with the valid ids if unknown
+        else:
+            ids = [e.object_id for e in load_split(split)]  # raises on an unknown split
+        self.object_ids = ids
+        self.mode = mode
+        self.task = PickPlaceTask(task_config, planner=planner)
+        self.done = True
+        self.last_info: dict = {}
+
+    def reset(self, rng: np.random.Generator, object_id: int | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode: the object (given or drawn from ``rng``) and the drop pose come from ``rng``."""
+        if object_id is None:
+            object_id = self.object_ids[int(rng.integers(len(self.object_ids)))]
+        elif int(object_id) not in self.object_ids:
+            raise ValueError(f"object_id {object_id} is not among this env's objects {self.object_ids[:10]}...")
+        scene_seed = int(rng.integers(2**31 - 1))
+        obs, info = self.task.reset(int(object_id), seed=scene_seed)
+        self.done = False
+        info = self._info(info)
+        self.last_info = info
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """One joint action; in test mode a frozen episode runs the scripted place and terminates."""
+        if self.done:
+            raise RuntimeError("step() called on a finished episode: call reset() first")
+        obs, reward, terminated, truncated, info = self.task.step(action)
+        info = self._info(info)
+        if self.mode == "test" and self.task.should_freeze():
+            success, reason = self.task.place()
+            obs = self.task.observation()
+            info.update(success=success, reason=reason, lift_height_m=self.task.scene.lift_height_m())
+            terminated, truncated = True, False
+        self.done = terminated or truncated
+        self.last_info = info
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _info(self, info: dict) -> dict:
+        info = dict(info)
+        info.setdefault("success", False)
+        info.setdefault("reason", "")
+        return info
+
+    def render(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:
+        """An RGB picture of the scene from a fixed camera beside the table."""
+        import pybullet as pb
+
+        from multifinger.camera import CameraIntrinsics
+
+        sc = self.task.scene
+        k = CameraIntrinsics(width_px=width_px, height_px=height_px, fx_px=0.9 * width_px, fy_px=0.9 * width_px,
+                             cx_px=width_px / 2, cy_px=height_px / 2)
+        view = pb.computeViewMatrix([1.05, -0.45, 0.55], [0.45, 0.0, 0.08], [0, 0, 1])
+        _, _, rgba, _, _ = pb.getCameraImage(width_px, height_px, viewMatrix=view, projectionMatrix=k.projection_matrix(),
+                                             renderer=pb.ER_TINY_RENDERER, physicsClientId=sc.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[..., :3].copy()
+
+    def close(self) -> None:
+        """Release the scene."""
+        self.task.scene.close()

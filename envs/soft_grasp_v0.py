@@ -1,0 +1,172 @@
+"""PettingZoo parallel env: the wrist and each finger are cooperating agents over the same scene.
+
+Agents (``possible_agents``): ``wrist`` (action Box[-1, 1]^2: h, φ) and ``finger_0`` … ``finger_3``
+(action Box[-1, 1]^1: that finger's command), with the same linear maps as the single-agent env.
+Every agent receives the team reward of Eq. 9.
+
+Observations (default, ``full_observation=False``): every agent sees the shared block — wrist
+(x, y, φ) and the top-5 grasps (20 slots) — and each finger also sees its own κ and τ
+(10 + 10 slots): ``wrist`` 23 floats, ``finger_i`` 43 floats.  With ``full_observation=True`` every
+agent gets the whole S (103).  ``state()`` always returns the whole S of Eq. 7.
+
+Episodes, modes, object choice and seeding are those of ``SoftGrasp-v0`` (the same
+:class:`envs.core.EpisodeDriver`): the joint action [wrist, f_0..f_3] is exactly the single-agent
+action, so equal actions give identical trajectories.  When the episode ends every agent is
+terminated (test mode) or truncated (50 steps) and ``agents`` becomes empty; stepping again
+without ``reset`` raises, as PettingZoo's conventions expect of a finished parallel env.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from envs.core import EpisodeDriver
+from multifinger.gripper import NUM_FINGERS
+from multifinger.task import NUM_GRASPS, TaskConfig, observation_bounds
+
+WRIST = "wrist"
+FINGERS = tuple(f"finger_{i}" for i in range(NUM_FINGERS))
+AGENTS = (WRIST,) + FINGERS
+SHARED = 3 + 4 * NUM_GRASPS  # wrist pose + grasps
+
+
+class SoftGraspParallelEnv(ParallelEnv):
+    """Wrist + four finger agents sharing the GG-CNN observations."""
+
+    metadata = {"render_modes": ["rgb_array"], "name": "soft_grasp_v0", "is_parallelizable": True, "render_fps": 10}
+
+    def __init__(self, split: str = "train", object_ids: Sequence[int] | None = None, mode: str = "train",
+                 task_config: TaskConfig | None = None, full_observation: bool = False,
+                 render_mode: str | None = None, planner=None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; expected one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.driver = EpisodeDriver(split, object_ids, mode, task_config, planner)
+        self.full_observation = bool(full_observation)
+        self.n_seg = self.driver.task.n_segments
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        self._low, self._high = observation_bounds(self.n_seg)
+        self._obs_spaces = {a: self._make_obs_space(a) for a in AGENTS}
+        self._act_spaces = {WRIST: spaces.Box(-1.0, 1.0, (2,), np.float32)}
+        self._act_spaces.update({f: spaces.Box(-1.0, 1.0, (1,), np.float32) for f in FINGERS})
+        self.state_space = spaces.Box(self._low, self._high, dtype=np.float32)
+        self._rng = np.random.default_rng()
+        self._state = np.zeros(self.driver.task.obs_dim, np.float32)
+
+    # ------------------------------------------------------------------ spaces
+    def _slots(self, agent: str) -> np.ndarray:
+        if self.full_observation:
+            return np.arange(self.driver.task.obs_dim)
+        shared = np.arange(SHARED)
+        if agent == WRIST:
+            return shared
+        i = FINGERS.index(agent)
+        k0 = SHARED + i * self.n_seg
+        t0 = SHARED + NUM_FINGERS * self.n_seg + i * self.n_seg
+        return np.concatenate([shared, np.arange(k0, k0 + self.n_seg), np.arange(t0, t0 + self.n_seg)])
+
+    def _make_obs_space(self, agent: str) -> spaces.Box:
+        idx = self._slots(agent)
+        return spaces.Box(self._low[idx], self._high[idx], dtype=np.float32)
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        """The observation space of ``agent``."""
+        self._check_agent(agent)
+        return self._obs_spaces[agent]
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Box:
+        """The action space of ``agent``."""
+        self._check_agent(agent)
+        return self._act_spaces[agent]
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in AGENTS:
+            raise ValueError(f"unknown agent {agent!r}; expected one of {list(AGENTS)}")
+
+    # ------------------------------------------------------------------ API
+    def _split_obs(self, s: np.ndarray) -> dict[str, np.ndarray]:
+        return {a: s[self._slots(a)].copy() for a in self.agents}
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode; ``options={"object_id": i}`` chooses the object."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        s, info = self.driver.reset(self._rng, (options or {}).get("object_id"))
+        self._state = s
+        self.agents = list(AGENTS)
+        return self._split_obs(s), {a: dict(info) for a in self.agents}
+
+    def joint_action(self, actions: dict[str, np.ndarray]) -> np.ndarray:
+        """Validate per-agent actions and assemble the single-agent action [h, φ, f_0..f_3]."""
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
+        unknown = sorted(set(actions) - set(AGENTS))
+        if unknown:
+            raise ValueError(f"unknown agent(s) {unknown}; expected {list(AGENTS)}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing action for agent(s) {missing}")
+        parts = []
+        for a in AGENTS:
+            v = np.asarray(actions[a])
+            if not np.issubdtype(v.dtype, np.number):
+                raise ValueError(f"action of agent {a!r} must be numeric, got dtype {v.dtype}")
+            v = v.astype(np.float64).reshape(-1) if v.ndim <= 1 else v
+            want = self._act_spaces[a].shape
+            if v.shape != want:
+                raise ValueError(f"action of agent {a!r} must have shape {want}, got {np.asarray(actions[a]).shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"action of agent {a!r} must be finite, got {v.tolist()}")
+            parts.append(np.clip(v, -1.0, 1.0))
+        return np.concatenate(parts)
+
+    def step(self, actions: dict[str, np.ndarray]):
+        """One joint step: every live agent must act."""
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended (agents is empty): call reset() first")
+        s, r, terminated, truncated, info = self.driver.step(self.joint_action(actions))
+        self._state = s
+        obs = self._split_obs(s)
+        rewards = {a: float(r) for a in self.agents}
+        terms = {a: bool(terminated) for a in self.agents}
+        truncs = {a: bool(truncated) for a in self.agents}
+        infos = {a: dict(info) for a in self.agents}
+        if terminated or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
+    def state(self) -> np.ndarray:
+        """The whole S of Eq. 7 (103 floats)."""
+        return self._state.copy()
+
+    def render(self):
+        """An RGB array of the scene."""
+        if self.render_mode is None:
+            return None
+        return self.driver.render()
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.driver.close()
+
+
+def parallel_env(**kwargs) -> SoftGraspParallelEnv:
+    """The parallel env (PettingZoo convention)."""
+    return SoftGraspParallelEnv(**kwargs)
+
+
+def env(**kwargs):
+    """The AEC version, through PettingZoo's own converter."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+raw_env = parallel_env
