@@ -11,7 +11,10 @@ from typing import Sequence
 
 import numpy as np
 
+import warnings
+
 from multifinger.objects import get_entry, load_split
+from multifinger.scene import PhysicsDivergenceError
 from multifinger.task import PickPlaceTask, TaskConfig
 
 MODES = ("train", "test")
@@ -55,7 +58,16 @@ class EpisodeDriver:
         """One joint action; in test mode a frozen episode runs the scripted place and terminates."""
         if self.done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        obs, reward, terminated, truncated, info = self.task.step(action)
+        try:
+            obs, reward, terminated, truncated, info = self.task.step(action)
+        except PhysicsDivergenceError as exc:
+            # reported, never silent: a warning, info["reason"], and the episode ends here
+            warnings.warn(f"episode ended by a physics divergence: {exc}", RuntimeWarning, stacklevel=2)
+            self.done = True
+            info = self._info(self.task.info())
+            info.update(reason=f"physics_divergence: {exc}", physics_divergence=True)
+            self.last_info = info
+            return self.task.observation_safe(), 0.0, True, False, info
         info = self._info(info)
         if self.mode == "test" and self.task.should_freeze():
             success, reason = self.task.place()
@@ -70,6 +82,7 @@ class EpisodeDriver:
         info = dict(info)
         info.setdefault("success", False)
         info.setdefault("reason", "")
+        info.setdefault("physics_divergence", False)
         return info
 
     def render(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:

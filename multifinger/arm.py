@@ -161,11 +161,12 @@ class TM5Arm:
             pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
         self.command_joints(np.asarray(q))
 
-    def command_joints(self, q: np.ndarray) -> None:
-        """Send joint position targets (rad) to the arm's servos."""
+    def command_joints(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Send joint position targets (rad) and optional feed-forward velocities (rad/s) to the servos."""
+        qd = np.zeros(6) if qd is None else qd
         pb.setJointMotorControlArray(
             self.body, self.joint_indices, pb.POSITION_CONTROL,
-            targetPositions=[float(v) for v in q], targetVelocities=[0.0] * 6,
+            targetPositions=[float(v) for v in q], targetVelocities=[float(v) for v in qd],
             forces=self.effort.tolist(),
             positionGains=[self.config.joint_position_gain] * 6,
             velocityGains=[self.config.joint_velocity_gain] * 6,

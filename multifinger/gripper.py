@@ -139,6 +139,32 @@ class SoftGripper:
                                   computeForwardKinematics=1, physicsClientId=self.client)
         return np.array([s[4] for s in states]).reshape(NUM_FINGERS, -1, 3)
 
+    def segment_points_palm(self) -> np.ndarray:
+        """Segment joint-frame positions (4, N, 3) in the palm frame, by double-precision kinematics."""
+        cfg = self.config
+        n = cfg.segments_per_finger
+        ids = [int(j) for j in self.segment_links.reshape(-1)]
+        q = np.array([s[0] for s in pb.getJointStates(self.body, ids, physicsClientId=self.client)]).reshape(NUM_FINGERS, n)
+        bend = np.array([is_bend_joint(k, cfg) for k in range(n)])
+        out = np.empty((NUM_FINGERS, n, 3))
+        root_r = cfg.palm_side_m / math.sqrt(2.0)
+        for f, az in enumerate(finger_azimuths_rad()):
+            c, s_ = math.cos(az), math.sin(az)
+            rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # finger frame in the palm frame
+            pos = np.array([root_r * c, root_r * s_, 0.0])
+            for k in range(n):
+                if k > 0:
+                    pos = pos + rot[:, 2] * cfg.segment_length_m
+                out[f, k] = pos
+                a = q[f, k]
+                ca, sa = math.cos(a), math.sin(a)
+                if bend[k]:  # rotation about -y of the joint frame
+                    r = np.array([[ca, 0.0, -sa], [0.0, 1.0, 0.0], [sa, 0.0, ca]])
+                else:  # rotation about +x
+                    r = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+                rot = rot @ r
+        return out
+
     def tip_positions(self) -> np.ndarray:
         """World positions (4, 3) of the tip sphere centres."""
         states = pb.getLinkStates(self.body, [int(i) for i in self.tip_links], computeForwardKinematics=1,

@@ -31,6 +31,9 @@ from multifinger.urdf import robot_xml, write_cached
 
 TABLE_HALF_EXTENTS_M = (0.6, 0.6, 0.025)  # ours: 1.2 m square table top, surface at z = 0
 TABLE_CENTRE_XY_M = (0.35, 0.0)
+OBJECT_ROLLING_FRICTION_M = 1e-4  # ours
+OBJECT_SPINNING_FRICTION_M = 1e-3  # ours
+TORSION_MIN_KAPPA = 1.5  # 1/m; ours: below it a finger piece is straight for torsion purposes
 
 
 class PhysicsDivergenceError(RuntimeError):
@@ -84,7 +87,9 @@ class GraspScene:
                                    physicsClientId=c)
         self.table = pb.createMultiBody(0, col, vis, [TABLE_CENTRE_XY_M[0], TABLE_CENTRE_XY_M[1], -hz],
                                         physicsClientId=c)
-        pb.changeDynamics(self.table, -1, lateralFriction=0.8, restitution=0.0, physicsClientId=c)
+        # Bullet multiplies the two bodies' rolling/spinning coefficients: 1 here, the object's own value there
+        pb.changeDynamics(self.table, -1, lateralFriction=0.8, restitution=0.0, rollingFriction=1.0,
+                          spinningFriction=1.0, physicsClientId=c)
         t = self.config.target_half_size_m
         red = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[t, t, 0.0005], rgbaColor=[0.9, 0.05, 0.05, 1],
                                    physicsClientId=c)
@@ -113,6 +118,9 @@ class GraspScene:
         self.arm = TM5Arm(self.client, self.robot, arm_idx, names["palm"], cfg.arm, num_dofs)
         self.gripper = SoftGripper(self.client, self.robot, cfg.gripper, names["palm"], seg, tips)
         self.gripper.configure_contacts()
+        # Bullet clamps multibody joint speeds to 100 rad/s by default, which would hide a divergence
+        # from the speed check; lift the clamp well above the bound we check against.
+        pb.changeDynamics(self.robot, -1, maxJointVelocity=10.0 * cfg.max_joint_speed_radps, physicsClientId=self.client)
         self._arm_joint_ids = arm_idx
 
     def _go_home(self) -> None:
@@ -123,11 +131,13 @@ class GraspScene:
             self.arm.reset_joints(q)
             q = self.arm.solve_ik(np.array([x, y, cfg.capture_height_m]), 0.0, seed=q)
         self.arm.reset_joints(q)
+        self._q_cmd = q
         self.gripper.reset()
         self._wrist_target = np.array([x, y, cfg.capture_height_m, 0.0])
         self._wrist_setpoint = self._wrist_target.copy()
         self._wrist_dirty = False
         self._wrist_speed = self.config.arm.wrist_speed_mps
+        self._wrist_vel = 0.0
         self._step_count = 0
 
     # ------------------------------------------------------------------ episode
@@ -149,11 +159,19 @@ class GraspScene:
         quat = pb.getQuaternionFromEuler([0.0, 0.0, yaw])
         body = objects_mod.load_object(self.client, entry, [xy[0], xy[1], 0.5], quat)
         self._object_vertices = objects_mod.mesh_vertices(entry)
+        # a little rolling and spinning resistance (Bullet has none by default) stops objects rocking or
+        # spinning in place on a single contact patch after they land
+        pb.changeDynamics(body, -1, rollingFriction=OBJECT_ROLLING_FRICTION_M, spinningFriction=OBJECT_SPINNING_FRICTION_M,
+                          physicsClientId=self.client)
         rot = np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
         z = -float((self._object_vertices @ rot.T)[:, 2].min()) + cfg.drop_height_m
         pb.resetBasePositionAndOrientation(body, [xy[0], xy[1], z], quat, physicsClientId=self.client)
         self.object_body, self.object_entry = body, entry
         self.advance(cfg.settle_time_s, check=False)
+        calm = 0  # consecutive 0.1 s samples at rest: a rocking object passes through rest momentarily
+        while self.sim_time_s < cfg.settle_max_time_s - 1e-9 and calm < 5:
+            calm = calm + 1 if self._object_at_rest() else 0
+            self.advance(0.1, check=False)
         self._check_divergence()
         self.rest_height_m = float(self.object_state().position_m[2])
         self.initial_object_state = self.object_state()
@@ -187,19 +205,32 @@ class GraspScene:
 
     # ------------------------------------------------------------------ stepping
     def _update_wrist(self) -> None:
+        """Move the Cartesian set-point toward the target with a trapezoidal speed profile, then IK."""
         cfg = self.config.arm
         dt = self.dt * cfg.ik_every_steps
         sp, tg = self._wrist_setpoint, self._wrist_target
         d = tg[:3] - sp[:3]
         dist = float(np.linalg.norm(d))
-        max_d = self._wrist_speed * dt
-        sp[:3] = tg[:3] if dist <= max_d else sp[:3] + d * (max_d / dist)
+        # speed: accelerate at most by a*dt, never faster than v_max or than allows stopping at the target
+        v = min(self._wrist_speed, self._wrist_vel + cfg.wrist_accel_mps2 * dt,
+                math.sqrt(2.0 * cfg.wrist_accel_mps2 * dist))
+        step = v * dt
+        if dist <= max(step, 1e-5):
+            sp[:3] = tg[:3]
+            self._wrist_vel = 0.0
+        else:
+            sp[:3] = sp[:3] + d * (step / dist)
+            self._wrist_vel = v
         dyaw = tg[3] - sp[3]
         max_y = cfg.wrist_yaw_speed_radps * dt
         sp[3] = tg[3] if abs(dyaw) <= max_y else sp[3] + math.copysign(max_y, dyaw)
-        q = self.arm.solve_ik(sp[:3], sp[3], seed=self.arm.joint_positions())
-        self.arm.command_joints(q)
-        if np.array_equal(sp, tg):
+        q = self.arm.solve_ik(sp[:3], sp[3], seed=self._q_cmd)
+        done = bool(np.array_equal(sp, tg))
+        # feed-forward joint velocity of the set-point motion, so the servos track it without a 30 Hz ripple
+        qd = np.zeros(6) if done else (q - self._q_cmd) / dt
+        self.arm.command_joints(q, qd)
+        self._q_cmd = q
+        if done:
             self._wrist_dirty = False
 
     def step(self, n: int = 1) -> None:
@@ -255,8 +286,18 @@ class GraspScene:
         return self.gripper.tip_positions()
 
     def curvature_torsion(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-finger curvature and torsion (paper Eq. 1-4) of the segment points, each (4, N)."""
-        return curvature_torsion(self.segment_points())
+        """Per-finger curvature and torsion (paper Eq. 1-4) of the segment points, each (4, N).
+
+        κ and τ are invariant under rigid motions, so they are computed on the segment points in
+        the palm frame, built in double precision from the joint angles (PyBullet's link states
+        carry single-precision noise, ~3e-8 m, which Eq. 2 turns into huge torsion on a near-flat
+        finger).  Points whose |v × a| is below 1e-6 of the chain scale count as straight (κ = τ = 0),
+        and torsion is set to 0 where κ < ``TORSION_MIN_KAPPA`` (a bending radius over 0.67 m: the
+        osculating plane, hence τ, is not defined by so straight a piece and Eq. 2 returns noise).
+        """
+        kappa, tau = curvature_torsion(self.gripper.segment_points_palm(), rtol=1e-6)
+        tau = np.where(kappa < TORSION_MIN_KAPPA, 0.0, tau)
+        return kappa, tau
 
     def object_state(self) -> ObjectState:
         """Pose and AABB of the episode's object."""
@@ -267,6 +308,10 @@ class GraspScene:
         world = self._object_vertices @ rot.T + np.array(pos)
         lo, hi = world.min(axis=0), world.max(axis=0)
         return ObjectState(self.object_entry.object_id, np.array(pos), np.array(orn), (lo + hi) / 2, lo, hi)
+
+    def _object_at_rest(self) -> bool:
+        lin, ang = pb.getBaseVelocity(self.object_body, physicsClientId=self.client)
+        return bool(np.linalg.norm(lin) < self.config.settle_speed_mps and np.linalg.norm(ang) < 0.05)
 
     def lift_height_m(self) -> float:
         """Height of the object above its rest height at the start of the episode (Δh of Eq. 9)."""

@@ -185,6 +185,10 @@ class PickPlaceTask:
             np.clip(tau, -KT_CLIP, KT_CLIP).reshape(-1),
         ]).astype(np.float32)
 
+    def observation_safe(self) -> np.ndarray:
+        """The observation, with non-finite slots zeroed (after a physics divergence)."""
+        return np.nan_to_num(self.observation(), nan=0.0, posinf=KT_CLIP, neginf=-KT_CLIP)
+
     def reward(self) -> float:
         """Eq. 9 at the current state."""
         terms = reward_terms(self.scene.tip_positions(), self.scene.object_state().centre_m,

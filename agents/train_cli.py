@@ -1,0 +1,66 @@
+"""``multifinger train``: one sub-command for every RL algorithm of the project.
+
+Algorithms are looked up in :data:`ALGOS`, name → ``"module:function"``; the function receives the
+parsed ``argparse.Namespace``.  Entries are strings so that ``multifinger --help`` does not import
+torch/TorchRL.  To add an algorithm (e.g. the multi-agent SACs), add a line to ``ALGOS`` or call
+:func:`register_algo` before :func:`register` runs; algorithm-specific flags go in
+:data:`EXTRA_ARGS` (name → callable adding arguments to the parser).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from typing import Callable
+
+ALGOS: dict[str, str] = {
+    "sac": "agents.sac:main_from_args",
+    # "masac": "agents.masac:main_from_args",  # added by the multi-agent SAC module
+    # "isac": "agents.masac:main_from_args",
+}
+EXTRA_ARGS: dict[str, Callable[[argparse.ArgumentParser], None]] = {}
+
+
+def register_algo(name: str, target: str, add_args: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
+    """Make ``--algo name`` run ``target`` ("module:function"); ``add_args`` adds its own flags."""
+    ALGOS[name] = target
+    if add_args is not None:
+        EXTRA_ARGS[name] = add_args
+
+
+def resolve(name: str) -> Callable[[argparse.Namespace], None]:
+    """The function behind ``--algo name``."""
+    if name not in ALGOS:
+        raise ValueError(f"unknown algorithm {name!r}; expected one of {sorted(ALGOS)}")
+    module, func = ALGOS[name].split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def _train(args: argparse.Namespace) -> None:
+    resolve(args.algo)(args)
+
+
+def register(sub) -> None:
+    """Add ``train`` to the ``multifinger`` sub-command parser."""
+    t = sub.add_parser("train", help="train an RL agent on SoftGrasp (paper Sec. IV-B)")
+    t.add_argument("--algo", required=True, choices=sorted(ALGOS), help="algorithm")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--steps", dest="total_steps", type=int, default=None, help="env steps (paper: 20000)")
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    t.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
+    t.add_argument("--action-duration", dest="action_duration_s", type=float, default=None,
+                   help="seconds each action is held (default 0.1; the paper does not say)")
+    t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
+                   help="multiply Eq. 9 rewards before learning (default 1)")
+    t.add_argument("--reward-w2", dest="reward_w2_per_m", type=float, default=None,
+                   help="w2 of Eq. 9 per metre (default 1; 100 = 1 per cm)")
+    t.add_argument("--kt-scale", dest="kt_scale", type=float, default=None,
+                   help="factor on κ, τ before the networks (default 1 = 1/m; 0.01 = 1/cm)")
+    t.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None,
+                   help="env steps between checkpoints (default 1000)")
+    t.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--out", required=True, help="run folder (CSV, TensorBoard, checkpoints)")
+    for add in EXTRA_ARGS.values():
+        add(t)
+    t.set_defaults(func=_train)

@@ -1,0 +1,352 @@
+"""Reproduce the paper's SAC vs baseline result (Sec. IV-B, V): train, evaluate, tabulate.  Resumable.
+
+1. train SAC for each seed (default 0, 1, 2; 2×10^4 steps): finished runs are skipped, runs with a
+   checkpoint are resumed, the rest started — ``--train-jobs`` at a time, each in its own process
+   (log: ``--log-dir``/sac_<tag>_seed<S>.log);
+2. evaluate every seed's final policy with the paper's protocol (100 test objects × 5 repetitions)
+   and the baseline synergy on the same objects and episode seeds (the evaluator resumes);
+3. write ``<results>/summary.json`` and ``<results>/table.md`` (paper: baseline 43.2 %, SAC 58.4 %),
+   and copy the small files (CSV logs, per-episode JSONL, summaries) into ``<results>/``.
+
+    python scripts/reproduce_paper.py                      # everything, paper settings
+    python scripts/reproduce_paper.py --stage summary      # only re-tabulate what exists
+    python scripts/reproduce_paper.py --tag dt02 --action-duration 0.2   # a variant (own folders)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+PAPER = {"baseline": 0.432, "sac": 0.584}  # paper Sec. V / abstract
+
+
+def _atomic_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=2)
+        fh.write("\n")
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _sha256(path: Path) -> str | None:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.exists() else None
+
+
+# ------------------------------------------------------------------ 1. training
+def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> list[str]:
+    """The ``multifinger train`` command line of one seed."""
+    cmd = [sys.executable, "-m", "multifinger.cli", "train", "--algo", "sac", "--seed", str(seed),
+           "--steps", str(args.steps), "--planner", args.planner, "--out", str(out), "--no-progress"]
+    if args.action_duration is not None:
+        cmd += ["--action-duration", str(args.action_duration)]
+    if args.reward_scale is not None:
+        cmd += ["--reward-scale", str(args.reward_scale)]
+    if args.reward_w2 is not None:
+        cmd += ["--reward-w2", str(args.reward_w2)]
+    if args.kt_scale is not None:
+        cmd += ["--kt-scale", str(args.kt_scale)]
+    if resume:
+        cmd.append("--resume")
+    return cmd
+
+
+def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
+    """Train every seed that is not finished, ``--train-jobs`` processes at a time."""
+    from agents.sac import CHECKPOINT_NAME, run_finished
+
+    pending = []
+    for s in args.seeds:
+        out = run_dir / f"seed{s}"
+        if run_finished(out, args.steps):
+            print(f"[train] seed {s}: finished, skipped ({out})")
+            continue
+        resume = (out / CHECKPOINT_NAME).exists()
+        pending.append((s, out, resume))
+    running: list[tuple[int, subprocess.Popen, object]] = []
+    while pending or running:
+        while pending and len(running) < args.train_jobs:
+            s, out, resume = pending.pop(0)
+            log = Path(args.log_dir) / f"sac_{args.tag}_seed{s}.log"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(log, "a")
+            cmd = train_cmd(args, s, out, resume)
+            print(f"[train] seed {s}: {'resume' if resume else 'start'}  log {log}\n        {' '.join(cmd)}", flush=True)
+            running.append((s, subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT), fh))
+        time.sleep(5)
+        for item in list(running):
+            s, p, fh = item
+            if p.poll() is not None:
+                fh.close()
+                running.remove(item)
+                print(f"[train] seed {s}: exit {p.returncode}", flush=True)
+                if p.returncode != 0:
+                    raise SystemExit(f"training seed {s} failed; see {args.log_dir}/sac_{args.tag}_seed{s}.log")
+
+
+# ------------------------------------------------------------------ 2. evaluation
+def _task_overrides(args: argparse.Namespace) -> dict:
+    return {} if args.action_duration is None else {"action_duration_s": args.action_duration}
+
+
+def baseline_spec(args: argparse.Namespace):
+    """The baseline's evaluation spec (the paper's protocol)."""
+    from agents.evaluation import EvalSpec
+
+    return EvalSpec(policy="baseline", split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
+                    planner=args.planner)
+
+
+def sac_spec(args: argparse.Namespace, ckpt: Path):
+    """One SAC seed's evaluation spec; the action duration follows the training run."""
+    from agents.evaluation import EvalSpec
+
+    return EvalSpec(policy="sac", split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
+                    planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())},
+                    task_overrides=_task_overrides(args))
+
+
+def _eval_dir(args: argparse.Namespace, name: str) -> Path:
+    suffix = "" if args.limit is None and args.repeats == 5 else f"_l{args.limit}_r{args.repeats}"
+    return Path(args.runs) / "eval" / f"{name}{suffix}"
+
+
+def stage_eval(args: argparse.Namespace, run_dir: Path) -> None:
+    """Evaluate every trained seed and the baseline (each resumes where it stopped)."""
+    from agents.evaluation import evaluate
+    from agents.sac import FINAL_NAME
+
+    jobs = []
+    for s in args.seeds:
+        ckpt = run_dir / f"seed{s}" / FINAL_NAME
+        if not ckpt.exists():
+            print(f"[eval] seed {s}: no {ckpt}, skipped")
+            continue
+        jobs.append((f"sac_{args.tag}_seed{s}", sac_spec(args, ckpt)))
+    if not args.skip_baseline:
+        jobs.append(("baseline" if args.action_duration is None else "baseline", baseline_spec(args)))
+    for name, spec in jobs:
+        out = _eval_dir(args, name)
+        if (out / "summary.json").exists() and json.loads((out / "summary.json").read_text()).get("spec_key") == spec.key() \
+                and json.loads((out / "summary.json").read_text())["episodes"] == _n_episodes(args):
+            print(f"[eval] {name}: done ({out})")
+            continue
+        print(f"[eval] {name} → {out}", flush=True)
+        s = evaluate(spec, out, workers=args.eval_workers, progress=not args.no_progress)
+        print(f"[eval] {name}: success {100 * s['mean_success']:.1f}%  wall {s.get('wall_s')} s", flush=True)
+
+
+def _n_episodes(args: argparse.Namespace) -> int:
+    from multifinger.objects import load_split
+
+    n = len(load_split("test"))
+    return (n if args.limit is None else min(n, args.limit)) * args.repeats
+
+
+# ------------------------------------------------------------------ 3. summary
+def _records(out: Path) -> list[dict]:
+    p = out / "episodes.jsonl"
+    if not p.exists():
+        return []
+    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+
+
+def per_object(records: list[dict]) -> dict[int, list[float]]:
+    """object id → successes (0/1) over its episodes."""
+    d: dict[int, list[float]] = {}
+    for r in records:
+        d.setdefault(int(r["object_id"]), []).append(float(r["success"]))
+    return d
+
+
+def boot_mean_ci(groups: list[dict[int, list[float]]], n_boot: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """95 % CI of the mean success over the union of ``groups``, resampling objects (paired across groups)."""
+    ids = sorted(set().union(*[g.keys() for g in groups]))
+    m = np.array([np.mean([x for g in groups for x in g.get(i, [])]) for i in ids])
+    rng = np.random.default_rng(seed)
+    boot = m[rng.integers(0, len(m), (n_boot, len(m)))].mean(1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def boot_diff_ci(a: list[dict[int, list[float]]], b: dict[int, list[float]], n_boot: int = 10_000,
+                 seed: int = 0) -> tuple[float, float, float]:
+    """Mean and 95 % CI of success(a) − success(b), objects resampled together (paired design)."""
+    ids = sorted(set(b) & set().union(*[g.keys() for g in a]))
+    da = np.array([np.mean([x for g in a for x in g.get(i, [])]) for i in ids])
+    db = np.array([np.mean(b[i]) for i in ids])
+    d = da - db
+    rng = np.random.default_rng(seed)
+    boot = d[rng.integers(0, len(d), (n_boot, len(d)))].mean(1)
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return float(d.mean()), float(lo), float(hi)
+
+
+def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
+    """Write ``summary.json`` and ``table.md`` into ``--results``, and copy the small files there."""
+    res = Path(args.results)
+    res.mkdir(parents=True, exist_ok=True)
+    base_dir = _eval_dir(args, "baseline")
+    base = _records(base_dir)
+    rows, sac_groups = [], []
+    out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
+                 "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
+                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2, "kt_scale": args.kt_scale or 1.0, "paper": PAPER,
+                 "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
+    if base:
+        bs = json.loads((base_dir / "summary.json").read_text()) if (base_dir / "summary.json").exists() else {}
+        out["baseline"] = {"episodes": len(base), "mean_success": float(np.mean([r["success"] for r in base])),
+                           "ci95_bootstrap_objects": boot_mean_ci([per_object(base)]),
+                           "failure_reasons": bs.get("failure_reasons"), "eval_wall_s": bs.get("wall_s"),
+                           "eval_workers": bs.get("workers")}
+        _copy(base_dir, res / f"eval_{base_dir.name}")
+    for s in args.seeds:
+        rd = run_dir / f"seed{s}"
+        ed = _eval_dir(args, f"sac_{args.tag}_seed{s}")
+        recs = _records(ed)
+        entry: dict = {}
+        if (rd / "summary.json").exists():
+            ts = json.loads((rd / "summary.json").read_text())
+            entry.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
+            _copy_train(rd, res / f"train_{args.tag}_seed{s}")
+        if recs:
+            es = json.loads((ed / "summary.json").read_text()) if (ed / "summary.json").exists() else {}
+            g = per_object(recs)
+            sac_groups.append(g)
+            entry.update(episodes=len(recs), mean_success=float(np.mean([r["success"] for r in recs])),
+                         ci95_bootstrap_objects=boot_mean_ci([g]), failure_reasons=es.get("failure_reasons"),
+                         eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"),
+                         mean_agent_steps=float(np.mean([r["agent_steps"] for r in recs])))
+            if base:
+                entry["minus_baseline"] = dict(zip(("mean", "ci_lo", "ci_hi"), boot_diff_ci([g], per_object(base))))
+            _copy(ed, res / f"eval_{ed.name}")
+        out["runs"][str(s)] = entry
+    if sac_groups:
+        allrec = [x for g in sac_groups for v in g.values() for x in v]
+        seed_means = [out["runs"][str(s)]["mean_success"] for s in args.seeds if "mean_success" in out["runs"][str(s)]]
+        out["sac"] = {"seeds_evaluated": len(sac_groups), "episodes": len(allrec), "mean_success": float(np.mean(allrec)),
+                      "seed_mean_std": [float(np.mean(seed_means)), float(np.std(seed_means, ddof=1)) if len(seed_means) > 1 else 0.0],
+                      "ci95_bootstrap_objects": boot_mean_ci(sac_groups)}
+        if base:
+            d, lo, hi = boot_diff_ci(sac_groups, per_object(base))
+            out["sac_minus_baseline"] = {"mean": d, "ci_lo": lo, "ci_hi": hi,
+                                         "target_met": bool(d >= 0.10 and lo > 0 and
+                                                            out["sac"]["ci95_bootstrap_objects"][0] >
+                                                            out["baseline"]["ci95_bootstrap_objects"][1])}
+    screen = "" if args.limit is None and args.repeats == 5 else f"_l{args.limit}_r{args.repeats}"
+    name = "summary.json" if args.tag == "paper" and not screen else f"summary_{args.tag}{screen}.json"
+    _atomic_json(res / name, out)
+    table = render_table(out)
+    (res / ("table.md" if args.tag == "paper" and not screen else f"table_{args.tag}{screen}.md")).write_text(table)
+    print(table)
+    return out
+
+
+def _pct(x: float | None) -> str:
+    return "—" if x is None else f"{100 * x:.1f}"
+
+
+def _ci(c) -> str:
+    return "—" if not c else f"[{100 * c[0]:.1f}, {100 * c[1]:.1f}]"
+
+
+def render_table(s: dict) -> str:
+    """The markdown table of one summary."""
+    lines = [f"# SAC vs baseline — tag `{s['tag']}`, planner {s['planner']}, {s['steps']} steps, "
+             f"test split × {s['repeats']} repetitions" + (f", first {s['limit']} objects" if s['limit'] else ""),
+             "", f"task overrides: {s['task_overrides'] or 'none'}; reward scale {s['reward_scale']}; "
+             f"w2 per m: {s.get('reward_w2_per_m') or 'default (1)'}; κ/τ factor in the nets: {s.get('kt_scale', 1.0)}", "",
+             "| policy | episodes | success % (ours) | 95 % CI (bootstrap over objects) | paper % | train wall-clock | eval wall-clock |",
+             "|---|---|---|---|---|---|---|"]
+    b = s.get("baseline")
+    if b:
+        lines.append(f"| baseline synergy | {b['episodes']} | {_pct(b['mean_success'])} | {_ci(b['ci95_bootstrap_objects'])} | "
+                     f"{_pct(PAPER['baseline'])} | — | {b.get('eval_wall_s')} s ({b.get('eval_workers')} workers) |")
+    for seed, e in s["runs"].items():
+        if "mean_success" in e or "train_wall_s" in e:
+            lines.append(f"| SAC seed {seed} | {e.get('episodes', '—')} | {_pct(e.get('mean_success'))} | "
+                         f"{_ci(e.get('ci95_bootstrap_objects'))} | | {e.get('train_wall_s', '—')} s | "
+                         f"{e.get('eval_wall_s', '—')} s ({e.get('eval_workers', '—')} workers) |")
+    if "sac" in s:
+        a = s["sac"]
+        lines.append(f"| **SAC, {a['seeds_evaluated']} seeds pooled** | {a['episodes']} | **{_pct(a['mean_success'])}** "
+                     f"(seed mean ± sd {_pct(a['seed_mean_std'][0])} ± {_pct(a['seed_mean_std'][1])}) | "
+                     f"{_ci(a['ci95_bootstrap_objects'])} | {_pct(PAPER['sac'])} | | |")
+    if "sac_minus_baseline" in s:
+        d = s["sac_minus_baseline"]
+        lines += ["", f"SAC − baseline: {100 * d['mean']:+.1f} points, paired 95 % CI [{100 * d['ci_lo']:+.1f}, "
+                      f"{100 * d['ci_hi']:+.1f}] (paper: +15.2).  Target (≥ 10 points, CIs apart): "
+                      f"{'met' if d['target_met'] else 'NOT met'}."]
+    reasons = [("baseline", b.get("failure_reasons") if b else None)] + \
+              [(f"SAC seed {k}", e.get("failure_reasons")) for k, e in s["runs"].items()]
+    lines += ["", "Failure reasons (episodes):", ""]
+    lines += [f"- {n}: {r}" for n, r in reasons if r]
+    return "\n".join(lines) + "\n"
+
+
+def _copy(src: Path, dst: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ("episodes.jsonl", "summary.json", "meta.json"):
+        if (src / name).exists():
+            shutil.copy2(src / name, dst / name)
+
+
+def _copy_train(src: Path, dst: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ("train.csv", "summary.json", "config.json", "events.csv"):
+        if (src / name).exists():
+            shutil.copy2(src / name, dst / name)
+
+
+# ------------------------------------------------------------------ main
+def main(argv: list[str] | None = None) -> None:
+    """Parse the arguments and run the chosen stages."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--stage", choices=["all", "train", "eval", "summary"], default="all")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
+    p.add_argument("--tag", default="paper", help="name of this configuration (folders and result files)")
+    p.add_argument("--action-duration", type=float, default=None, help="TaskConfig.action_duration_s (default 0.1)")
+    p.add_argument("--reward-scale", type=float, default=None)
+    p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
+    p.add_argument("--reward-w2", type=float, default=None, help="w2 of Eq. 9 per metre (training only)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--limit", type=int, default=None, help="first N test objects only (smoke runs)")
+    p.add_argument("--train-jobs", type=int, default=2)
+    p.add_argument("--eval-workers", type=int, default=2)
+    p.add_argument("--skip-baseline", action="store_true")
+    p.add_argument("--runs", default=str(ROOT / "runs" / "sac"))
+    p.add_argument("--results", default=str(ROOT / "results" / "sac"))
+    p.add_argument("--log-dir", default="/work/logs")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    run_dir = Path(args.runs) / args.tag
+    t0 = time.perf_counter()
+    if args.stage in ("all", "train"):
+        stage_train(args, run_dir)
+    if args.stage in ("all", "eval"):
+        stage_eval(args, run_dir)
+    if args.stage in ("all", "summary", "eval"):
+        stage_summary(args, run_dir)
+    print(f"[reproduce] done in {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""SAC trainer: a short run on the real env, exact resume, clear checkpoint errors, evaluator loading."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from agents.common import CheckpointError, load_checkpoint, mlp, save_checkpoint
+from agents.sac import CHECKPOINT_NAME, FINAL_NAME, SACConfig, train
+
+IDS = [0, 10, 20]
+CFG = SACConfig(total_steps=300, planner="geometric", checkpoint_every=100, progress=False)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sac_full")
+    summary = train(CFG, out, object_ids=IDS)
+    return out, summary
+
+
+def _read_csv(path):
+    import csv
+
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_short_run_losses_finite(full_run):
+    out, summary = full_run
+    assert summary["steps"] == 300 and summary["episodes"] == 6
+    rows = _read_csv(out / "train.csv")
+    assert [int(r["step"]) for r in rows] == [50, 100, 150, 200, 250, 300]
+    for r in rows[2:]:  # updates start at step 100
+        for k in ("actor_loss", "qvalue_loss", "alpha_loss", "alpha", "entropy", "episode_reward"):
+            assert math.isfinite(float(r[k])), (k, r)
+    assert float(rows[-1]["alpha"]) < 0.1  # learned from alpha_init = 0.1
+    assert any((out / "tb").iterdir())
+
+
+def test_resume_is_exact_and_continues_step_count(full_run, tmp_path):
+    out_full, _ = full_run
+    short = dataclasses.replace(CFG, total_steps=150)
+    train(short, tmp_path, object_ids=IDS)
+    mid = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    assert mid["step"] == 150 and mid["episode"] == 3 and mid["buffer"] is not None
+    s = train(CFG, tmp_path, resume=True, object_ids=IDS)
+    assert s["steps"] == 300
+    a = load_checkpoint(out_full / FINAL_NAME)
+    b = load_checkpoint(tmp_path / FINAL_NAME)
+    assert a["step"] == b["step"] == 300
+    for k in a["loss"]:  # actor, critics, target critics, log alpha
+        assert torch.equal(a["loss"][k], b["loss"][k]), k
+    ra, rb = _read_csv(out_full / "train.csv"), _read_csv(tmp_path / "train.csv")
+    assert [r["episode_reward"] for r in ra] == [r["episode_reward"] for r in rb]
+
+
+def test_resume_missing_checkpoint_raises(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        train(CFG, tmp_path / "nothing", resume=True, object_ids=IDS)
+
+
+def test_resume_incompatible_checkpoint_raises(full_run, tmp_path):
+    out_full, _ = full_run
+    other = dataclasses.replace(CFG, hidden=(32, 32), total_steps=400)
+    with pytest.raises(CheckpointError, match="hidden"):
+        train(other, tmp_path, resume=str(out_full / CHECKPOINT_NAME), object_ids=IDS)
+    lr = dataclasses.replace(CFG, lr=1e-3, total_steps=400)
+    with pytest.raises(CheckpointError, match="lr"):
+        train(lr, tmp_path, resume=str(out_full / CHECKPOINT_NAME), object_ids=IDS)
+
+
+def test_fresh_run_refuses_existing_checkpoint(full_run):
+    out_full, _ = full_run
+    with pytest.raises(CheckpointError, match="resume"):
+        train(CFG, out_full, object_ids=IDS)
+
+
+def test_unreadable_and_foreign_checkpoints(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="could not be read"):
+        load_checkpoint(bad)
+    save_checkpoint(tmp_path / "x.pt", {"kind": "masac", "meta": {}})
+    with pytest.raises(CheckpointError, match="expected 'sac'"):
+        load_checkpoint(tmp_path / "x.pt", kind="sac")
+
+
+def test_checkpoint_save_is_atomic(tmp_path):
+    p = tmp_path / "c.pt"
+    save_checkpoint(p, {"kind": "sac", "v": 1})
+    save_checkpoint(p, {"kind": "sac", "v": 2})
+    assert load_checkpoint(p)["v"] == 2
+    assert [q.name for q in tmp_path.iterdir()] == ["c.pt"]  # no temp files left
+
+
+def test_mlp_layer_norm_layout():
+    net = mlp(103, 12, (64, 64), layer_norm=True)
+    kinds = [type(m).__name__ for m in net]
+    assert kinds == ["Linear", "LayerNorm", "ReLU", "Linear", "LayerNorm", "ReLU", "Linear"]
+
+
+def test_learned_policy_runs_in_evaluator(full_run, tmp_path):
+    from agents.evaluation import EvalSpec, evaluate
+    from agents.policy import make_policy, policy_names
+
+    out_full, _ = full_run
+    assert {"sac", "masac", "isac"} <= set(policy_names())
+    pol = make_policy("sac", checkpoint=str(out_full / FINAL_NAME))
+    a = pol.act(np.zeros(103, np.float32), np.random.default_rng(0))
+    assert a.shape == (6,) and np.all(np.abs(a) <= 1)
+    spec = EvalSpec(policy="sac", split="test", repeats=1, limit=1, planner="geometric",
+                    policy_kwargs={"checkpoint": str(out_full / FINAL_NAME)})
+    s = evaluate(spec, tmp_path / "eval", workers=1, progress=False)
+    assert s["episodes"] == 1 and 0.0 <= s["mean_success"] <= 1.0
+    with pytest.raises(CheckpointError, match="does not exist"):
+        make_policy("sac", checkpoint=str(tmp_path / "missing.pt"))
