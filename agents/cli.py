@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 
 
@@ -52,13 +51,9 @@ def register(sub) -> None:
     e.add_argument("--out", required=True, help="output folder (resumes a matching evaluation)")
     e.set_defaults(func=_evaluate)
 
-    try:  # `multifinger train` lives with the RL code
-        train_cli = importlib.import_module("agents.train_cli")
-    except ModuleNotFoundError as exc:
-        if exc.name != "agents.train_cli":
-            raise
-    else:
-        train_cli.register(sub)
+    from agents import train_cli  # `multifinger train` lives with the RL code
+
+    train_cli.register(sub)
 
     q = sub.add_parser("quickstart", help="a few-minute run of the main job on defaults")
     q.add_argument("--limit", type=int, default=10)

@@ -64,3 +64,16 @@ def register(sub) -> None:
     for add in EXTRA_ARGS.values():
         add(t)
     t.set_defaults(func=_train)
+
+
+# ---- the multi-agent SACs (agents/masac.py); their flags are defined here so that --help imports no torch
+def _multiagent_args(parser: argparse.ArgumentParser) -> None:
+    """Flags of ``--algo masac|isac`` (ignored by the other algorithms)."""
+    parser.add_argument("--share-fingers", dest="share_fingers", action=argparse.BooleanOptionalAction, default=True,
+                        help="masac/isac: one actor and critic for the four fingers (default) or one per finger")
+    parser.add_argument("--full-observation", action="store_true",
+                        help="masac/isac: every agent observes the whole S instead of its own slice")
+
+
+register_algo("masac", "agents.masac:main_from_args", _multiagent_args)
+register_algo("isac", "agents.masac:main_from_args")  # the same flags (registered once, with masac)

@@ -7,7 +7,6 @@ Heavy imports (torch, torchrl) happen inside the sub-commands that need them, so
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 
@@ -38,15 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     lt.set_defaults(func=_lift)
 
     from agents import cli as agents_cli
+    from multifinger.vision import cli as vision_cli
 
     agents_cli.register(sub)
-    try:  # the vision sub-commands
-        vision_cli = importlib.import_module("multifinger.vision.cli")
-    except ModuleNotFoundError as exc:
-        if exc.name != "multifinger.vision.cli":
-            raise
-    else:
-        vision_cli.register(sub)
+    vision_cli.register(sub)
     return p
 
 

@@ -167,6 +167,14 @@ def _records(out: Path) -> list[dict]:
     return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
 
 
+def _reasons(records: list[dict]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in records:
+        k = r["reason"].split(":")[0]
+        out[k] = out.get(k, 0) + 1
+    return dict(sorted(out.items()))
+
+
 def per_object(records: list[dict]) -> dict[int, list[float]]:
     """object id → successes (0/1) over its episodes."""
     d: dict[int, list[float]] = {}
@@ -204,6 +212,17 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
     res.mkdir(parents=True, exist_ok=True)
     base_dir = _eval_dir(args, "baseline")
     base = _records(base_dir)
+    if not base and (args.repeats < 5 or args.limit is not None):
+        # a screening run: the full baseline evaluation's first repetitions use the very same episode seeds
+        full = Path(args.runs) / "eval" / "baseline"
+        ids = None
+        if args.limit is not None:
+            from multifinger.objects import load_split
+
+            ids = {e.object_id for e in load_split("test")[: args.limit]}
+        base = [r for r in _records(full) if r["repeat"] < args.repeats and (ids is None or r["object_id"] in ids)]
+        if base:
+            base_dir = full
     rows, sac_groups = [], []
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
@@ -213,7 +232,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
         bs = json.loads((base_dir / "summary.json").read_text()) if (base_dir / "summary.json").exists() else {}
         out["baseline"] = {"episodes": len(base), "mean_success": float(np.mean([r["success"] for r in base])),
                            "ci95_bootstrap_objects": boot_mean_ci([per_object(base)]),
-                           "failure_reasons": bs.get("failure_reasons"), "eval_wall_s": bs.get("wall_s"),
+                           "failure_reasons": _reasons(base), "eval_wall_s": bs.get("wall_s"),
                            "eval_workers": bs.get("workers")}
         _copy(base_dir, res / f"eval_{base_dir.name}")
     for s in args.seeds:
@@ -230,7 +249,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
             g = per_object(recs)
             sac_groups.append(g)
             entry.update(episodes=len(recs), mean_success=float(np.mean([r["success"] for r in recs])),
-                         ci95_bootstrap_objects=boot_mean_ci([g]), failure_reasons=es.get("failure_reasons"),
+                         ci95_bootstrap_objects=boot_mean_ci([g]), failure_reasons=_reasons(recs),
                          eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"),
                          mean_agent_steps=float(np.mean([r["agent_steps"] for r in recs])))
             if base:

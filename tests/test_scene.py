@@ -594,3 +594,14 @@ def test_capture_centre_depth_is_camera_height_minus_surface(scene, oid: int) ->
         assert depth == pytest.approx(cam[2] - surface, abs=1.5e-3), (
             f"object {oid}: centre depth {depth:.4f} m, camera at z = {cam[2]:.4f}, surface below at {surface:.4f}")
     assert surface == 0.0  # the second view sees the bare table
+
+
+def test_palm_frame_segment_points_match_bullet_link_frames(scene) -> None:
+    """The double-precision finger kinematics used for κ/τ agree with Bullet's own link frames."""
+    scene.reset(450, seed=1)
+    scene.command_fingers([0.25, -0.1, 0.3, 0.05])
+    scene.advance(0.6)
+    local = scene.gripper.segment_points_palm()
+    pos, rot = scene.arm.tool_pose()
+    bullet_local = (scene.segment_points() - pos) @ rot
+    np.testing.assert_allclose(local, bullet_local, atol=5e-7)

@@ -1,0 +1,178 @@
+"""Multi-agent SAC: TorchRL env specs, short MASAC/ISAC runs, exact resume, clear errors, the evaluator's policy.
+
+PettingZoo's ``parallel_api_test`` and ``parallel_seed_test`` on ``soft_grasp_v0`` live in
+``tests/test_pz_env.py`` (not repeated here).
+"""
+
+import csv
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from agents.common import CheckpointError, load_checkpoint, save_checkpoint
+from agents.masac import (CHECKPOINT_NAME, FINAL_NAME, GROUPS, MASACConfig, load_policy, make_env,
+                          observation_slots, train)
+from envs import soft_grasp_v0
+from envs.soft_grasp_v0 import AGENTS
+from multifinger.task import TaskConfig
+
+IDS = [0, 10, 20]
+# short episodes and batches so that updates start early (the defaults are the paper's / SB2's)
+CFG = MASACConfig(total_steps=100, episode_steps=25, learning_starts=25, batch_size=16, checkpoint_every=25,
+                  planner="geometric", progress=False)
+VARIANTS = [("masac", True), ("masac", False), ("isac", True), ("isac", False)]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """One 100-step run of each variant (4 episodes, updates from step 25)."""
+    out = {}
+    for algo, share in VARIANTS:
+        d = tmp_path_factory.mktemp(f"{algo}_{'shared' if share else 'unshared'}")
+        cfg = dataclasses.replace(CFG, algo=algo, share_fingers=share)
+        out[algo, share] = d, train(cfg, d, object_ids=IDS)
+    return out
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_observation_slots_match_the_env():
+    """The scene-free slots give exactly the PettingZoo env's per-agent observations, both layouts."""
+    for full in (False, True):
+        env = soft_grasp_v0.parallel_env(task_config=TaskConfig(planner="geometric"), object_ids=IDS,
+                                         full_observation=full)
+        obs, _ = env.reset(seed=3)
+        slots = observation_slots(env.n_seg, full)
+        s = env.state()
+        for a in AGENTS:
+            assert np.array_equal(s[slots[a]], obs[a]), (full, a)
+        env.close()
+
+
+def test_wrapped_env_specs():
+    from torchrl.envs.utils import check_env_specs
+
+    env, _ = make_env(CFG, seed=0, object_ids=IDS)
+    check_env_specs(env)
+    assert env.group_map == GROUPS
+    assert env.full_observation_spec["wrist", "observation"].shape == (1, 23)
+    assert env.full_observation_spec["finger", "observation"].shape == (4, 43)
+    assert env.full_observation_spec["state"].shape == (103,)
+    assert env.full_action_spec["finger", "action"].shape == (4, 1)
+    env.close()
+
+
+@pytest.mark.parametrize("algo,share", VARIANTS)
+def test_short_run_losses_finite(runs, algo, share):
+    out, summary = runs[algo, share]
+    assert summary["steps"] == 100 and summary["episodes"] == 4
+    rows = _rows(out / "train.csv")
+    assert [int(r["step"]) for r in rows] == [25, 50, 75, 100]
+    for r in rows[1:]:  # updates start at step 25
+        for k in ("actor_loss", "qvalue_loss", "alpha_loss", "entropy", "alpha_wrist", "alpha_finger",
+                  "qvalue_loss_finger", "episode_reward"):
+            assert math.isfinite(float(r[k])), (k, r)
+    assert float(rows[-1]["alpha_wrist"]) < 0.1 and float(rows[-1]["alpha_finger"]) < 0.1  # learned from 0.1
+    ck = load_checkpoint(out / FINAL_NAME, kind="masac")
+    assert ck["meta"]["algo"] == algo and ck["meta"]["share_fingers"] == share
+    w = ck["actors"]["finger"]
+    first = next(v for k, v in w.items() if k.endswith("0.weight"))
+    assert (first.dim() == 2) == share  # shared: one [64, 43] matrix; unshared: stacked [4, 64, 43]
+    critic_in = ck["losses"]["wrist"]
+    q_first = next(v for k, v in critic_in.items() if "qvalue" in k and k.endswith("0.weight") and "target" not in k)
+    assert q_first.shape[-1] == (103 + 6 if algo == "masac" else 23 + 2)  # central (S, joint a) vs own (o, a)
+
+
+def test_resume_is_exact_and_continues_step_count(runs, tmp_path):
+    out_full, _ = runs["masac", False]
+    cfg = dataclasses.replace(CFG, share_fingers=False)
+    train(dataclasses.replace(cfg, total_steps=50), tmp_path, object_ids=IDS)
+    mid = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    assert mid["step"] == 50 and mid["episode"] == 2 and mid["buffer"] is not None
+    assert mid["optim"]["finger/actor"]["state"]  # updates (and Adam moments) happened before the checkpoint
+    s = train(cfg, tmp_path, resume=True, object_ids=IDS)
+    assert s["steps"] == 100
+    a, b = load_checkpoint(out_full / FINAL_NAME), load_checkpoint(tmp_path / FINAL_NAME)
+    assert a["step"] == b["step"] == 100
+    for g in GROUPS:
+        for k in a["losses"][g]:  # actors, critics, target critics, log α of both groups
+            assert torch.equal(a["losses"][g][k], b["losses"][g][k]), (g, k)
+    assert [r["episode_reward"] for r in _rows(out_full / "train.csv")] == \
+           [r["episode_reward"] for r in _rows(tmp_path / "train.csv")]
+
+
+def test_resume_errors_are_clear(runs, tmp_path):
+    out_full, _ = runs["masac", True]
+    ckpt = str(out_full / CHECKPOINT_NAME)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        train(CFG, tmp_path / "nothing", resume=True, object_ids=IDS)
+    longer = dataclasses.replace(CFG, total_steps=150)
+    with pytest.raises(CheckpointError, match="share_fingers"):
+        train(dataclasses.replace(longer, share_fingers=False), tmp_path / "a", resume=ckpt, object_ids=IDS)
+    with pytest.raises(CheckpointError, match="algo"):
+        train(dataclasses.replace(longer, algo="isac"), tmp_path / "b", resume=ckpt, object_ids=IDS)
+    with pytest.raises(CheckpointError, match="lr"):
+        train(dataclasses.replace(longer, lr=1e-3), tmp_path / "c", resume=ckpt, object_ids=IDS)
+    save_checkpoint(tmp_path / "sac.pt", {"kind": "sac", "meta": {}})
+    with pytest.raises(CheckpointError, match="expected 'masac'"):
+        train(longer, tmp_path / "d", resume=str(tmp_path / "sac.pt"), object_ids=IDS)
+    with pytest.raises(CheckpointError, match="resume"):
+        train(CFG, out_full, object_ids=IDS)  # a fresh run never overwrites a checkpoint
+
+
+@pytest.mark.parametrize("algo,share", [("masac", False), ("isac", True)])
+def test_policy_on_flat_state_equals_per_agent_observations(runs, algo, share):
+    """act(S) == each agent's network on the observation the PettingZoo env itself gives that agent."""
+    out, _ = runs[algo, share]
+    pol = load_policy(algo, checkpoint=str(out / FINAL_NAME))
+    env = soft_grasp_v0.parallel_env(task_config=TaskConfig(planner="geometric"), object_ids=IDS)
+    obs, _ = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        a = pol.act(env.state(), rng)
+        truth = {}
+        with torch.no_grad():
+            for g, agents in GROUPS.items():
+                loc, _ = pol.nets[g](torch.as_tensor(np.stack([obs[x] for x in agents])))
+                truth.update(zip(agents, torch.tanh(loc).numpy()))
+        assert a.shape == (6,) and np.all(np.abs(a) <= 1)
+        assert np.allclose(a, np.concatenate([truth[x] for x in AGENTS]), atol=1e-6)
+        obs, *_ = env.step({"wrist": a[:2], **{f"finger_{i}": a[2 + i:3 + i] for i in range(4)}})
+    env.close()
+    if not share:  # unshared fingers really are different networks
+        x = torch.zeros(4, 43)
+        loc, _ = pol.nets["finger"](x)
+        assert not torch.allclose(loc[0], loc[1])
+
+
+def test_policy_runs_in_evaluator_and_checks_its_algo(runs, tmp_path):
+    from agents.evaluation import EvalSpec, evaluate
+
+    out, _ = runs["isac", False]
+    ck = str(out / FINAL_NAME)
+    spec = EvalSpec(policy="isac", split="test", repeats=1, limit=1, planner="geometric",
+                    policy_kwargs={"checkpoint": ck})
+    s = evaluate(spec, tmp_path / "eval", workers=1, progress=False)
+    assert s["episodes"] == 1 and 0.0 <= s["mean_success"] <= 1.0
+    with pytest.raises(CheckpointError, match="not 'masac'"):
+        load_policy("masac", checkpoint=ck)
+    with pytest.raises(ValueError, match="checkpoint"):
+        load_policy("masac")
+
+
+def test_cli_flags_reach_the_config():
+    from agents.masac import config_from_args
+    from multifinger.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--algo", "isac", "--no-share-fingers", "--seed", "3", "--steps", "500",
+                                      "--out", "x", "--planner", "geometric"])
+    cfg = config_from_args(args)
+    assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps, cfg.planner) == ("isac", False, 3, 500, "geometric")
+    args = build_parser().parse_args(["train", "--algo", "masac", "--out", "x"])
+    assert config_from_args(args).share_fingers is True
