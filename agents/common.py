@@ -102,6 +102,24 @@ def actor_body(obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), lay
     return nn.Sequential(*layers)
 
 
+# ------------------------------------------------------------------ action parameterisation
+GRASP0_YAW_SLOT, GRASP0_Q_SLOT = 5, 6  # observation_names(): grasp0_yaw, grasp0_q
+
+
+def residual_phi(action: np.ndarray, obs: np.ndarray, half_range_rad: float) -> np.ndarray:
+    """Re-map a1 so that φ = (best grasp's wrist yaw) + a1 · half_range, clipped to Eq. 8's [0, π/2]."""
+    from multifinger.task import grasp_to_wrist_yaw
+
+    a = np.array(action, dtype=np.float32, copy=True)
+    if obs[GRASP0_Q_SLOT] > 0 or obs[GRASP0_YAW_SLOT] != 0:
+        phi0 = grasp_to_wrist_yaw(float(obs[GRASP0_YAW_SLOT]))
+    else:  # no grasp planned: the task keeps yaw 0
+        phi0 = 0.0
+    phi = float(np.clip(phi0 + float(np.clip(a[1], -1, 1)) * half_range_rad, 0.0, math.pi / 2))
+    a[1] = 2.0 * phi / (math.pi / 2) - 1.0
+    return a
+
+
 # ------------------------------------------------------------------ configuration
 @dataclass
 class TrainConfig:

@@ -15,6 +15,7 @@ reported beside it.
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import hashlib
 import json
 import math
@@ -187,7 +188,6 @@ def _read_records(path: Path) -> list[dict]:
 def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True) -> dict:
     """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary."""
     from agents.policy import policy_names
-    from multifinger.objects import load_split
 
     if spec.split not in SPLITS:
         raise ValueError(f"unknown split {spec.split!r}; expected one of {list(SPLITS)}")
@@ -199,6 +199,22 @@ def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progr
         raise ValueError(f"workers must be >= 1, got {workers}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    lock = open(out / ".lock", "w")
+    try:  # one writer per folder: a second process would append the same episodes twice
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise RuntimeError(f"another evaluation is writing to {out}; wait for it or choose another --out") from None
+    try:
+        return _evaluate_locked(spec, out, workers, progress)
+    finally:
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()
+
+
+def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) -> dict:
+    from multifinger.objects import load_split
+
     meta_path = out / "meta.json"
     meta = {"spec": dataclasses.asdict(spec), "spec_key": spec.key()}
     if meta_path.exists():

@@ -44,9 +44,16 @@ class SACPolicy(ActionPolicy):
         """tanh(μ(obs)), or a tanh-squashed sample when ``deterministic=False`` (drawn from ``rng``)."""
         loc, scale = self.net(torch.as_tensor(np.asarray(obs, np.float32)))
         if self.deterministic:
-            return torch.tanh(loc).numpy().astype(np.float32)
-        noise = torch.as_tensor(rng.standard_normal(loc.shape[-1]), dtype=loc.dtype)
-        return torch.tanh(loc + scale * noise).numpy().astype(np.float32)
+            a = torch.tanh(loc).numpy().astype(np.float32)
+        else:
+            noise = torch.as_tensor(rng.standard_normal(loc.shape[-1]), dtype=loc.dtype)
+            a = torch.tanh(loc + scale * noise).numpy().astype(np.float32)
+        half = self.meta.get("phi_half_range_rad")
+        if half is not None:  # the run's agent-side φ parameterisation (residual on the best grasp's yaw)
+            from agents.common import residual_phi
+
+            a = residual_phi(a, np.asarray(obs, np.float32), half)
+        return a
 
 
 def _sac_factory(checkpoint: str | Path | None = None, **kwargs) -> Policy:

@@ -41,7 +41,8 @@ from agents.common import (CheckpointError, GaussianHead, ObsScale, RunLogger, c
                            load_checkpoint, load_state_checked, rng_state, save_checkpoint, seed_everything,
                            set_rng_state, truncate_csv)
 from agents.policy import ActionPolicy
-from agents.sac import CHECKPOINT_NAME, FINAL_NAME, TRAIN_CSV, SACConfig, _check_config, make_buffer, run_finished
+from agents.sac import (CHECKPOINT_NAME, FINAL_NAME, TRAIN_CSV, SACConfig, _check_config, make_buffer, run_finished,
+                        start_run)
 from envs.soft_grasp_v0 import AGENTS, FINGERS, WRIST, SoftGraspParallelEnv
 from multifinger.task import observation_bounds
 
@@ -274,15 +275,7 @@ def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, obj
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-    out = Path(out_dir)
-    ckpt_path = out / CHECKPOINT_NAME
-    if not resume and ckpt_path.exists():
-        raise CheckpointError(f"{ckpt_path} exists: pass resume=True (--resume) to continue it, or another --out")
-    if cfg.checkpoint_every % cfg.episode_steps:
-        raise ValueError(f"checkpoint_every ({cfg.checkpoint_every}) must be a multiple of episode_steps "
-                         f"({cfg.episode_steps}) so that checkpoints fall on episode ends")
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    out, ckpt_path = start_run(cfg, out_dir, resume)
 
     # ---- build everything (a resume rebuilds the same objects, then overwrites their state)
     env, raw = make_env(cfg, cfg.seed, object_ids)

@@ -55,6 +55,8 @@ class SACConfig(TrainConfig):
     alpha_init: float = 0.1  # paper Sec. IV-B: entropy coefficient learned, initial value 0.1 (SB2 'auto_0.1')
     target_entropy: float | None = None  # SB2 default 'auto' = −dim(A) = −6 (None here means auto)
     kt_scale: float = 1.0  # ours: κ, τ (1/m in S) multiplied by this before both nets; 0.01 = 1/cm (unit not in paper)
+    phi_half_range_rad: float | None = None  # ours: None = Eq. 8's absolute φ ∈ [0, π/2]; a value makes
+    #                                          φ = best grasp's wrist yaw + a1 · this (a residual on the plan)
     reward_w2_per_m: float | None = None  # ours: w2 of Eq. 9 per metre; None = RewardConfig's (1/m, the unit of
     #                                       d_c is not stated in the paper); 100 would read w2 = 1 per cm
 
@@ -68,7 +70,7 @@ class SACConfig(TrainConfig):
 # fields that may differ between a checkpoint and the run resuming it
 _RESUMABLE_FIELDS = {"total_steps", "checkpoint_every", "save_buffer", "num_threads", "progress"}
 _RUN_FIELDS = {"seed"}  # always present in a checkpoint; never filled from defaults
-_META_DEFAULTS = {"kt_scale": 1.0}  # meta entries newer than the oldest checkpoints
+_META_DEFAULTS = {"kt_scale": 1.0, "phi_half_range_rad": None}  # meta entries newer than the oldest checkpoints
 
 
 # ====================================================================== 2. environment
@@ -84,9 +86,44 @@ def make_env(cfg: SACConfig, seed: int, object_ids=None):
     task = TaskConfig(planner=cfg.planner, max_steps=cfg.episode_steps, action_duration_s=cfg.action_duration_s,
                       reward=reward)
     raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task)
-    env = TransformedEnv(GymWrapper(raw, device="cpu"), InitTracker())
+    inner = raw if cfg.phi_half_range_rad is None else ResidualPhiWrapper(raw, cfg.phi_half_range_rad)
+    env = TransformedEnv(GymWrapper(inner, device="cpu"), InitTracker())
     env.set_seed(seed)
     return env, raw
+
+
+def _residual_phi_wrapper_cls():
+    import gymnasium as gym
+
+    from agents.common import residual_phi
+
+    class _ResidualPhi(gym.Wrapper):
+        """Agent-side action map: a1 is a residual on the planner's best-grasp yaw (see ``residual_phi``)."""
+
+        def __init__(self, env, half_range_rad: float) -> None:
+            super().__init__(env)
+            self.half_range_rad = float(half_range_rad)
+            self._obs = None
+
+        def reset(self, **kw):
+            obs, info = self.env.reset(**kw)
+            self._obs = obs
+            return obs, info
+
+        def step(self, action):
+            a = np.asarray(action, dtype=np.float32)
+            if a.shape == (6,) and np.all(np.isfinite(a)):
+                a = residual_phi(a, self._obs, self.half_range_rad)
+            out = self.env.step(a)
+            self._obs = out[0]
+            return out
+
+    return _ResidualPhi
+
+
+def ResidualPhiWrapper(env, half_range_rad: float):  # noqa: N802 - a class factory (gymnasium imported lazily)
+    """Wrap ``env`` so that the agent's a1 is a residual around the best grasp's wrist yaw."""
+    return _residual_phi_wrapper_cls()(env, half_range_rad)
 
 
 # ====================================================================== 3. networks
@@ -139,7 +176,7 @@ _KEEP = ("observation", "action", ("next", "observation"), ("next", "reward"), (
 # ====================================================================== 6. checkpoints
 def _meta(cfg: SACConfig, obs_dim: int, act_dim: int) -> dict:
     return {"algo": "sac", "obs_dim": obs_dim, "act_dim": act_dim, "hidden": list(cfg.hidden),
-            "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale}
+            "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale, "phi_half_range_rad": cfg.phi_half_range_rad}
 
 
 def _check_config(saved: dict, cfg: SACConfig, path: Path) -> None:
@@ -163,14 +200,8 @@ def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:
 
 
 # ====================================================================== 7. training
-def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
-    """Train (or resume) SAC into ``out_dir``; returns a summary dict (also written to ``summary.json``).
-
-    ``resume=True`` continues from ``out_dir/checkpoint.pt`` (an error if it is missing), a path
-    continues from that file; ``resume=False`` refuses a folder that already holds a checkpoint.
-    """
-    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
+def start_run(cfg: TrainConfig, out_dir: str | Path, resume: bool | str) -> tuple[Path, Path]:
+    """Check a run folder and the checkpoint cadence, pin threads and seed; returns (folder, checkpoint path)."""
     out = Path(out_dir)
     ckpt_path = out / CHECKPOINT_NAME
     if not resume and ckpt_path.exists():
@@ -180,6 +211,18 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
                          f"({cfg.episode_steps}) so that checkpoints fall on episode ends")
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
+    return out, ckpt_path
+
+
+def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
+    """Train (or resume) SAC into ``out_dir``; returns a summary dict (also written to ``summary.json``).
+
+    ``resume=True`` continues from ``out_dir/checkpoint.pt`` (an error if it is missing), a path
+    continues from that file; ``resume=False`` refuses a folder that already holds a checkpoint.
+    """
+    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+    out, ckpt_path = start_run(cfg, out_dir, resume)
 
     # ---- build everything (a resume rebuilds the same objects, then overwrites their state)
     env, raw = make_env(cfg, cfg.seed, object_ids)
@@ -323,7 +366,7 @@ def config_from_args(args) -> SACConfig:
     """A :class:`SACConfig` from the ``multifinger train`` arguments."""
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
-                 "kt_scale"):
+                 "kt_scale", "phi_half_range_rad"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
@@ -337,5 +380,8 @@ def config_from_args(args) -> SACConfig:
 def main_from_args(args) -> None:
     """Entry point of ``multifinger train --algo sac``."""
     cfg = config_from_args(args)
-    summary = train(cfg, args.out, resume=bool(args.resume))
+    try:
+        summary = train(cfg, args.out, resume=bool(args.resume))
+    except CheckpointError as exc:  # a clear one-line message instead of a traceback
+        raise SystemExit(f"multifinger train: {exc}") from None
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}))

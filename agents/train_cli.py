@@ -56,6 +56,8 @@ def register(sub) -> None:
                    help="w2 of Eq. 9 per metre (default 1; 100 = 1 per cm)")
     t.add_argument("--kt-scale", dest="kt_scale", type=float, default=None,
                    help="factor on κ, τ before the networks (default 1 = 1/m; 0.01 = 1/cm)")
+    t.add_argument("--phi-residual", dest="phi_half_range_rad", type=float, default=None,
+                   help="make φ a residual of ± this many rad around the best grasp's wrist yaw (default: Eq. 8's absolute φ)")
     t.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None,
                    help="env steps between checkpoints (default 1000)")
     t.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")

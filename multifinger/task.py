@@ -204,6 +204,9 @@ class PickPlaceTask:
     def place(self) -> tuple[bool, str]:
         """Scripted carry to the red region and release; returns (success, reason)."""
         sc, cfg = self.scene, self.config
+        if self.max_lift_m < cfg.lifted_min_m and not sc.object_in_contact_with_gripper():
+            # nothing in the hand and never lifted: moving the empty gripper cannot pick it up any more
+            return False, "not_lifted"
         pos, yaw = sc.wrist_pose()
         lifted_before = self.max_lift_m
         grip_h = pos[2] - self.scene.object_state().aabb_min_m[2]  # palm height above the object's bottom

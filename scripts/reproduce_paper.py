@@ -62,6 +62,8 @@ def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> l
         cmd += ["--reward-w2", str(args.reward_w2)]
     if args.kt_scale is not None:
         cmd += ["--kt-scale", str(args.kt_scale)]
+    if args.phi_residual is not None:
+        cmd += ["--phi-residual", str(args.phi_residual)]
     if resume:
         cmd.append("--resume")
     return cmd
@@ -164,7 +166,17 @@ def _records(out: Path) -> list[dict]:
     p = out / "episodes.jsonl"
     if not p.exists():
         return []
-    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+    out, seen = [], set()
+    for line in p.read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:  # a line cut by a crash
+            continue
+        key = (r["object_id"], r["repeat"])
+        if key not in seen:  # two processes on one folder can write an episode twice: keep the first
+            seen.add(key)
+            out.append(r)
+    return out
 
 
 def _reasons(records: list[dict]) -> dict[str, int]:
@@ -226,7 +238,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
     rows, sac_groups = [], []
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
-                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2, "kt_scale": args.kt_scale or 1.0, "paper": PAPER,
+                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2, "kt_scale": args.kt_scale or 1.0, "phi_residual_rad": args.phi_residual, "paper": PAPER,
                  "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
     if base:
         bs = json.loads((base_dir / "summary.json").read_text()) if (base_dir / "summary.json").exists() else {}
@@ -290,7 +302,8 @@ def render_table(s: dict) -> str:
     lines = [f"# SAC vs baseline — tag `{s['tag']}`, planner {s['planner']}, {s['steps']} steps, "
              f"test split × {s['repeats']} repetitions" + (f", first {s['limit']} objects" if s['limit'] else ""),
              "", f"task overrides: {s['task_overrides'] or 'none'}; reward scale {s['reward_scale']}; "
-             f"w2 per m: {s.get('reward_w2_per_m') or 'default (1)'}; κ/τ factor in the nets: {s.get('kt_scale', 1.0)}", "",
+             f"w2 per m: {s.get('reward_w2_per_m') or 'default (1)'}; κ/τ factor in the nets: {s.get('kt_scale', 1.0)}; "
+             f"φ residual: {s.get('phi_residual_rad') or 'none (Eq. 8 absolute)'}", "",
              "| policy | episodes | success % (ours) | 95 % CI (bootstrap over objects) | paper % | train wall-clock | eval wall-clock |",
              "|---|---|---|---|---|---|---|"]
     b = s.get("baseline")
@@ -344,6 +357,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--tag", default="paper", help="name of this configuration (folders and result files)")
     p.add_argument("--action-duration", type=float, default=None, help="TaskConfig.action_duration_s (default 0.1)")
     p.add_argument("--reward-scale", type=float, default=None)
+    p.add_argument("--phi-residual", type=float, default=None, help="φ as ± this residual (rad) on the best grasp's yaw")
     p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
     p.add_argument("--reward-w2", type=float, default=None, help="w2 of Eq. 9 per metre (training only)")
     p.add_argument("--repeats", type=int, default=5)

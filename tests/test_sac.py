@@ -117,3 +117,21 @@ def test_learned_policy_runs_in_evaluator(full_run, tmp_path):
     assert s["episodes"] == 1 and 0.0 <= s["mean_success"] <= 1.0
     with pytest.raises(CheckpointError, match="does not exist"):
         make_policy("sac", checkpoint=str(tmp_path / "missing.pt"))
+
+
+def test_open_choice_options_round_trip(tmp_path):
+    from agents.common import residual_phi
+    from agents.policy import make_policy
+    from multifinger.task import grasp_to_wrist_yaw
+
+    cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, reward_w2_per_m=10.0, phi_half_range_rad=0.15,
+                              action_duration_s=0.2, reward_scale=0.1)
+    train(cfg, tmp_path, object_ids=IDS)
+    pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
+    assert pol.meta["kt_scale"] == 0.01 and pol.meta["phi_half_range_rad"] == 0.15
+    obs = np.zeros(103, np.float32)
+    obs[5], obs[6] = 1.0, 0.5  # grasp0_yaw, grasp0_q
+    a = pol.act(obs, np.random.default_rng(0))
+    phi = (a[1] + 1) / 2 * (np.pi / 2)
+    assert abs(phi - grasp_to_wrist_yaw(1.0)) <= 0.15 + 1e-6
+    assert np.allclose(residual_phi(np.zeros(6), obs, 0.15)[1], 2 * grasp_to_wrist_yaw(1.0) / (np.pi / 2) - 1)

@@ -145,3 +145,12 @@ def test_evaluate_end_to_end_and_refuses_mixing(tmp_path):
     assert again["mean_success"] == s["mean_success"]
     with pytest.raises(ValueError, match="different evaluation"):
         evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path, progress=False)
+
+
+def test_second_writer_on_a_folder_is_refused(tmp_path):
+    import fcntl
+
+    with open(tmp_path / ".lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another evaluation holds the folder
+        with pytest.raises(RuntimeError, match="another evaluation is writing"):
+            evaluate(EvalSpec(policy="baseline", repeats=1, limit=1, planner="geometric"), tmp_path, progress=False)
