@@ -145,24 +145,26 @@ class SoftGripper:
         n = cfg.segments_per_finger
         ids = [int(j) for j in self.segment_links.reshape(-1)]
         q = np.array([s[0] for s in pb.getJointStates(self.body, ids, physicsClientId=self.client)]).reshape(NUM_FINGERS, n)
-        bend = np.array([is_bend_joint(k, cfg) for k in range(n)])
-        out = np.empty((NUM_FINGERS, n, 3))
+        az = finger_azimuths_rad()
+        c, s_ = np.cos(az), np.sin(az)
+        zero, one = np.zeros(NUM_FINGERS), np.ones(NUM_FINGERS)
+        rot = np.stack([np.stack([c, -s_, zero], -1), np.stack([s_, c, zero], -1),
+                        np.stack([zero, zero, one], -1)], -2)  # (4, 3, 3): finger frames in the palm frame
         root_r = cfg.palm_side_m / math.sqrt(2.0)
-        for f, az in enumerate(finger_azimuths_rad()):
-            c, s_ = math.cos(az), math.sin(az)
-            rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # finger frame in the palm frame
-            pos = np.array([root_r * c, root_r * s_, 0.0])
-            for k in range(n):
-                if k > 0:
-                    pos = pos + rot[:, 2] * cfg.segment_length_m
-                out[f, k] = pos
-                a = q[f, k]
-                ca, sa = math.cos(a), math.sin(a)
-                if bend[k]:  # rotation about -y of the joint frame
-                    r = np.array([[ca, 0.0, -sa], [0.0, 1.0, 0.0], [sa, 0.0, ca]])
-                else:  # rotation about +x
-                    r = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
-                rot = rot @ r
+        pos = np.stack([root_r * c, root_r * s_, zero], -1)
+        out = np.empty((NUM_FINGERS, n, 3))
+        for k in range(n):  # vectorised over the four fingers
+            if k > 0:
+                pos = pos + rot[:, :, 2] * cfg.segment_length_m
+            out[:, k] = pos
+            ca, sa = np.cos(q[:, k]), np.sin(q[:, k])
+            if is_bend_joint(k, cfg):  # rotation about -y of the joint frame
+                r = np.stack([np.stack([ca, zero, -sa], -1), np.stack([zero, one, zero], -1),
+                              np.stack([sa, zero, ca], -1)], -2)
+            else:  # rotation about +x
+                r = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, ca, -sa], -1),
+                              np.stack([zero, sa, ca], -1)], -2)
+            rot = rot @ r
         return out
 
     def tip_positions(self) -> np.ndarray:
