@@ -18,7 +18,6 @@ import dataclasses
 import math
 import os
 import random
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import torch
 from torch import nn
+
+from multifinger.atomic import atomic_write
 
 LOG_STD_MIN = -20.0  # SB2 sac/policies.py: LOG_STD_MIN
 LOG_STD_MAX = 2.0  # SB2 sac/policies.py: LOG_STD_MAX
@@ -185,22 +186,8 @@ class CheckpointError(RuntimeError):
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
-    """Write ``payload`` with ``torch.save`` to a temp file beside ``path``, then ``os.replace`` it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write ``payload`` with ``torch.save`` atomically (temp file beside ``path``, then ``os.replace``)."""
+    return atomic_write(path, lambda fh: torch.save(payload, fh), binary=True)
 
 
 def load_checkpoint(path: str | os.PathLike, kind: str | None = None,
@@ -302,10 +289,7 @@ def truncate_csv(path: str | os.PathLike, max_step: int) -> None:
     if i is None:
         return
     keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[i])) <= max_step]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as fh:
-        csv.writer(fh).writerows(keep)
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: csv.writer(fh).writerows(keep), newline="")
 
 
 def _fmt(v: Any) -> Any:

@@ -21,12 +21,13 @@ import json
 import math
 import multiprocessing as mp
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from multifinger.atomic import atomic_write_json
 
 SPLITS = ("train", "test")
 
@@ -161,14 +162,6 @@ def summarise(records: list[dict], spec: EvalSpec, wall_s: float | None = None, 
 
 
 # ------------------------------------------------------------------ files
-def _atomic_write_json(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
-
-
 def _read_records(path: Path) -> list[dict]:
     if not path.exists():
         return []
@@ -223,7 +216,7 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
             raise ValueError(f"{out} holds a different evaluation (spec {old.get('spec')}); "
                              f"refusing to mix it with {meta['spec']}: choose another --out")
     else:
-        _atomic_write_json(meta_path, meta)
+        atomic_write_json(meta_path, meta)
     entries = load_split(spec.split)
     if spec.limit is not None:
         entries = entries[: spec.limit]
@@ -263,5 +256,5 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
     records = [r for r in _read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
     summary = summarise(records, spec, wall_s=wall, workers=workers)
     summary["episodes_per_min_this_run"] = round(60.0 * len(todo) / wall, 2) if todo and wall > 0 else None
-    _atomic_write_json(out / "summary.json", summary)
+    atomic_write_json(out / "summary.json", summary)
     return summary

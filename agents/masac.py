@@ -38,11 +38,10 @@ import torch
 from torch import nn
 
 from agents.common import (CheckpointError, GaussianHead, ObsScale, RunLogger, config_from_dict, kt_scale_vector,
-                           load_checkpoint, load_state_checked, rng_state, save_checkpoint, seed_everything,
-                           set_rng_state, truncate_csv)
+                           load_checkpoint, load_state_checked, save_checkpoint)
 from agents.policy import ActionPolicy
-from agents.sac import (CHECKPOINT_NAME, FINAL_NAME, TRAIN_CSV, SACConfig, _check_config, make_buffer, run_finished,
-                        start_run)
+from agents.sac import (CHECKPOINT_NAME, FINAL_NAME, TRAIN_CSV, SACConfig, load_for_resume, make_buffer,
+                        restore_training_state, run_finished, start_run, training_state)
 from envs.soft_grasp_v0 import AGENTS, FINGERS, WRIST, SoftGraspParallelEnv
 from multifinger.task import observation_bounds
 
@@ -290,22 +289,10 @@ def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, obj
 
     if resume:
         src = ckpt_path if resume is True else Path(resume)
-        data = load_checkpoint(src, kind=CHECKPOINT_KIND)
-        bad = [f"{k}: checkpoint has {data['meta'].get(k)!r}, this run needs {v!r}" for k, v in meta.items()
-               if data["meta"].get(k) != v]
-        if bad:
-            raise CheckpointError(f"checkpoint {src} is incompatible with this run: " + "; ".join(bad))
-        _check_config(data["config"], cfg, src)
+        data = load_for_resume(src, CHECKPOINT_KIND, meta, cfg)
         for g, loss in losses.items():
             load_state_checked(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", src)
-        for name, opt in optim.items():
-            load_state_checked(opt, data["optim"][name], f"{name} optimiser", src)
-        if data.get("buffer") is not None:
-            rb.load_state_dict(data["buffer"])
-        set_rng_state(data["rng"])
-        raw._rng.bit_generator.state = json.loads(data["env_rng"])
-        step, episode, wall_before = int(data["step"]), int(data["episode"]), float(data["wall_s"])
-        truncate_csv(out / f"{TRAIN_CSV}.csv", step)
+        step, episode, wall_before = restore_training_state(data, src, optim, rb, raw._rng, out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     logger = RunLogger(out)
@@ -316,12 +303,9 @@ def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, obj
 
     def checkpoint(path: Path, with_buffer: bool) -> None:
         save_checkpoint(path, {
-            "kind": CHECKPOINT_KIND, "meta": meta, "config": cfg.to_dict(), "step": step, "episode": episode,
-            "wall_s": wall(), "actors": {g: b.state_dict() for g, b in bodies.items()},
-            "losses": {g: l.state_dict() for g, l in losses.items()},
-            "optim": {k: o.state_dict() for k, o in optim.items()},
-            "buffer": rb.state_dict() if with_buffer and len(rb) else None,
-            "rng": rng_state(), "env_rng": json.dumps(raw._rng.bit_generator.state)})
+            **training_state(CHECKPOINT_KIND, meta, cfg, step, episode, wall(), optim, rb, with_buffer, raw._rng),
+            "actors": {g: b.state_dict() for g, b in bodies.items()},
+            "losses": {g: l.state_dict() for g, l in losses.items()}})
 
     bar = None
     if cfg.progress:

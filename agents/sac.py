@@ -200,6 +200,41 @@ def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:
 
 
 # ====================================================================== 7. training
+def load_for_resume(src: Path, kind: str, meta: dict, cfg: TrainConfig, meta_defaults: dict | None = None) -> dict:
+    """Load a checkpoint to resume from and check that its meta and settings match this run."""
+    data = load_checkpoint(src, kind=kind)
+    saved_meta = {**(meta_defaults or {}), **data.get("meta", {})}
+    bad = [f"{k}: checkpoint has {saved_meta.get(k)!r}, this run needs {v!r}" for k, v in meta.items()
+           if saved_meta.get(k) != v]
+    if bad:
+        raise CheckpointError(f"checkpoint {src} is incompatible with this run: " + "; ".join(bad))
+    _check_config(data["config"], cfg, src)
+    return data
+
+
+def restore_training_state(data: dict, src: Path, optim: dict, rb, env_rng: np.random.Generator,
+                           out: Path) -> tuple[int, int, float]:
+    """Restore optimisers, replay buffer and RNGs; trim the CSV; return (step, episode, wall_s)."""
+    for name, opt in optim.items():
+        load_state_checked(opt, data["optim"][name], f"{name} optimiser", src)
+    if data.get("buffer") is not None:
+        rb.load_state_dict(data["buffer"])
+    set_rng_state(data["rng"])
+    env_rng.bit_generator.state = json.loads(data["env_rng"])
+    step, episode, wall_s = int(data["step"]), int(data["episode"]), float(data["wall_s"])
+    truncate_csv(out / f"{TRAIN_CSV}.csv", step)
+    return step, episode, wall_s
+
+
+def training_state(kind: str, meta: dict, cfg: TrainConfig, step: int, episode: int, wall_s: float, optim: dict,
+                   rb, with_buffer: bool, env_rng: np.random.Generator) -> dict:
+    """The checkpoint entries every trainer writes (the models are added by the caller)."""
+    return {"kind": kind, "meta": meta, "config": cfg.to_dict(), "step": step, "episode": episode, "wall_s": wall_s,
+            "optim": {k: o.state_dict() for k, o in optim.items()},
+            "buffer": rb.state_dict() if with_buffer and len(rb) else None,
+            "rng": rng_state(), "env_rng": json.dumps(env_rng.bit_generator.state)}
+
+
 def start_run(cfg: TrainConfig, out_dir: str | Path, resume: bool | str) -> tuple[Path, Path]:
     """Check a run folder and the checkpoint cadence, pin threads and seed; returns (folder, checkpoint path)."""
     out = Path(out_dir)
@@ -235,22 +270,9 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
 
     if resume:
         src = ckpt_path if resume is True else Path(resume)
-        data = load_checkpoint(src, kind=CHECKPOINT_KIND)
-        saved_meta = {**_META_DEFAULTS, **data.get("meta", {})}
-        bad = [f"{k}: checkpoint has {saved_meta.get(k)!r}, this run needs {v!r}" for k, v in meta.items()
-               if saved_meta.get(k) != v]
-        if bad:
-            raise CheckpointError(f"checkpoint {src} is incompatible with this run: " + "; ".join(bad))
-        _check_config(data["config"], cfg, src)
+        data = load_for_resume(src, CHECKPOINT_KIND, meta, cfg, _META_DEFAULTS)
         load_state_checked(loss, data["loss"], "loss module (actor, critics, targets, log α)", src)
-        for name, opt in optim.items():
-            load_state_checked(opt, data["optim"][name], f"{name} optimiser", src)
-        if data.get("buffer") is not None:
-            rb.load_state_dict(data["buffer"])
-        set_rng_state(data["rng"])
-        raw.np_random.bit_generator.state = json.loads(data["env_rng"])
-        step, episode, wall_before = int(data["step"]), int(data["episode"]), float(data["wall_s"])
-        truncate_csv(out / f"{TRAIN_CSV}.csv", step)
+        step, episode, wall_before = restore_training_state(data, src, optim, rb, raw.np_random, out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     logger = RunLogger(out)
@@ -261,11 +283,8 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
 
     def checkpoint(path: Path, with_buffer: bool) -> None:
         save_checkpoint(path, {
-            "kind": CHECKPOINT_KIND, "meta": meta, "config": cfg.to_dict(), "step": step, "episode": episode,
-            "wall_s": wall(), "actor": body.state_dict(), "loss": loss.state_dict(),
-            "optim": {k: o.state_dict() for k, o in optim.items()},
-            "buffer": rb.state_dict() if with_buffer and len(rb) else None,
-            "rng": rng_state(), "env_rng": json.dumps(raw.np_random.bit_generator.state)})
+            **training_state(CHECKPOINT_KIND, meta, cfg, step, episode, wall(), optim, rb, with_buffer, raw.np_random),
+            "actor": body.state_dict(), "loss": loss.state_dict()})
 
     bar = None
     if cfg.progress:

@@ -137,7 +137,6 @@ class TM5Arm:
     joint_indices: list[int]
     tool_link: int
     config: ArmConfig
-    num_dofs: int
 
     def __post_init__(self) -> None:
         info = [pb.getJointInfo(self.body, j, physicsClientId=self.client) for j in self.joint_indices]

@@ -38,7 +38,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -47,6 +46,8 @@ from typing import Iterable, Sequence
 import numpy as np
 import pybullet
 import pybullet_data
+
+from multifinger.atomic import atomic_write_json
 
 __all__ = [
     "DATA_FILE",
@@ -320,19 +321,7 @@ def _entry_to_json(e: ObjectEntry) -> dict:
 def write_splits(path: str | os.PathLike = DATA_FILE, rule: SplitRule = SplitRule(), data: dict | None = None) -> dict:
     """Compute the splits (unless ``data`` is given) and write them to ``path`` as JSON, atomically."""
     data = compute_splits(rule) if data is None else data
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1)
-            f.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the data file is shipped
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_json(path, data, indent=1)
     return data
 
 

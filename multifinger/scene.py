@@ -61,7 +61,7 @@ class GraspScene:
         if self.client < 0:
             raise RuntimeError("could not connect to PyBullet (only one GUI client per process is allowed)")
         self._closed = False
-        cfg, phys = self.config, self.config.physics
+        phys = self.config.physics
         self.dt = phys.time_step_s
         pb.setGravity(0, 0, phys.gravity_mps2, physicsClientId=self.client)
         params = dict(fixedTimeStep=phys.time_step_s, numSolverIterations=int(phys.solver_iterations),
@@ -109,19 +109,17 @@ class GraspScene:
             info = pb.getJointInfo(self.robot, j, physicsClientId=self.client)
             names[info[12].decode()] = j  # child link name -> link index
             pb.setJointMotorControl2(self.robot, j, pb.VELOCITY_CONTROL, force=0.0, physicsClientId=self.client)
-        num_dofs = sum(1 for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client))
-                       if pb.getJointInfo(self.robot, j, physicsClientId=self.client)[2] != pb.JOINT_FIXED)
         arm_idx = [names[f"tm5_link{i}"] for i in range(1, 7)]
         n = cfg.gripper.segments_per_finger
         seg = np.array([[names[f"finger{f}_seg{k}"] for k in range(n)] for f in range(NUM_FINGERS)])
         tips = np.array([names[f"finger{f}_tip"] for f in range(NUM_FINGERS)])
-        self.arm = TM5Arm(self.client, self.robot, arm_idx, names["palm"], cfg.arm, num_dofs)
+        self.arm = TM5Arm(self.client, self.robot, arm_idx, names["palm"], cfg.arm)
         self.gripper = SoftGripper(self.client, self.robot, cfg.gripper, names["palm"], seg, tips)
         self.gripper.configure_contacts()
         # Bullet clamps multibody joint speeds to 100 rad/s by default, which would hide a divergence
         # from the speed check; lift the clamp well above the bound we check against.
         pb.changeDynamics(self.robot, -1, maxJointVelocity=10.0 * cfg.max_joint_speed_radps, physicsClientId=self.client)
-        self._arm_joint_ids = arm_idx
+        self._all_joint_ids = list(range(pb.getNumJoints(self.robot, physicsClientId=self.client)))
 
     def _go_home(self) -> None:
         cfg = self.config
@@ -315,7 +313,10 @@ class GraspScene:
 
     def lift_height_m(self) -> float:
         """Height of the object above its rest height at the start of the episode (Δh of Eq. 9)."""
-        return float(self.object_state().position_m[2] - self.rest_height_m)
+        if self.object_body is None:
+            raise RuntimeError("no object loaded: call reset() first")
+        pos, _ = pb.getBasePositionAndOrientation(self.object_body, physicsClientId=self.client)
+        return float(pos[2] - self.rest_height_m)
 
     def object_in_contact_with_gripper(self) -> bool:
         """Whether any gripper link touches the object."""
@@ -334,8 +335,7 @@ class GraspScene:
     # ------------------------------------------------------------------ checks
     def _check_divergence(self) -> None:
         cfg = self.config
-        states = pb.getJointStates(self.robot, list(range(pb.getNumJoints(self.robot, physicsClientId=self.client))),
-                                   physicsClientId=self.client)
+        states = pb.getJointStates(self.robot, self._all_joint_ids, physicsClientId=self.client)
         vel = np.array([s[1] for s in states])
         pos = np.array([s[0] for s in states])
         if not (np.all(np.isfinite(vel)) and np.all(np.isfinite(pos))):

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from multifinger.atomic import atomic_write_text
+
 Vec3 = tuple[float, float, float]
 
 
@@ -123,10 +125,7 @@ def write_cached(xml: str, stem: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{stem}-{digest}.urdf"
     if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(xml)
-        os.replace(tmp, path)  # atomic: a concurrent reader never sees half a file
+        atomic_write_text(path, xml)  # a concurrent reader never sees half a file
     return path
 
 

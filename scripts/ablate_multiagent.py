@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -56,34 +55,17 @@ def stage_train(args: argparse.Namespace) -> None:
     """Train every variant × seed that is not finished, ``--train-jobs`` processes at a time."""
     from agents.masac import CHECKPOINT_NAME, run_finished
 
-    pending = []
+    jobs = []
     for v in args.variants:
         for s in args.seeds:
             out = Path(args.runs) / v / f"seed{s}"
             if run_finished(out, args.steps):
                 print(f"[train] {v} seed {s}: finished, skipped ({out})")
                 continue
-            pending.append((v, s, out, (out / CHECKPOINT_NAME).exists()))
-    running: list[tuple[str, int, subprocess.Popen, object, Path]] = []
-    while pending or running:
-        while pending and len(running) < args.train_jobs:
-            v, s, out, resume = pending.pop(0)
-            log = Path(args.log_dir) / f"ma_{v}_seed{s}.log"
-            log.parent.mkdir(parents=True, exist_ok=True)
-            fh = open(log, "a")
-            cmd = train_cmd(args, v, s, out, resume)
-            print(f"[train] {v} seed {s}: {'resume' if resume else 'start'}  log {log}\n        {' '.join(cmd)}",
-                  flush=True)
-            running.append((v, s, subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT), fh, log))
-        time.sleep(2)
-        for item in list(running):
-            v, s, p, fh, log = item
-            if p.poll() is not None:
-                fh.close()
-                running.remove(item)
-                print(f"[train] {v} seed {s}: exit {p.returncode}", flush=True)
-                if p.returncode != 0:
-                    raise SystemExit(f"training {v} seed {s} failed; see {log}")
+            resume = (out / CHECKPOINT_NAME).exists()
+            jobs.append((f"{v} seed {s}" + (" (resume)" if resume else ""), train_cmd(args, v, s, out, resume),
+                         Path(args.log_dir) / f"ma_{v}_seed{s}.log"))
+    rp.run_jobs(jobs, args.train_jobs, poll_s=2.0)
 
 
 # ------------------------------------------------------------------ 2. evaluation

@@ -16,14 +16,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
-import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -36,13 +33,9 @@ PAPER = {"baseline": 0.432, "sac": 0.584}  # paper Sec. V / abstract
 
 
 def _atomic_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    from multifinger.atomic import atomic_write_json
+
+    atomic_write_json(path, data)
 
 
 def _sha256(path: Path) -> str | None:
@@ -69,37 +62,41 @@ def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> l
     return cmd
 
 
+def run_jobs(jobs: list[tuple[str, list[str], Path]], parallel: int, poll_s: float = 5.0) -> None:
+    """Run ``(label, command, log file)`` jobs, ``parallel`` at a time; stop at the first failure."""
+    pending, running = list(jobs), []
+    while pending or running:
+        while pending and len(running) < parallel:
+            label, cmd, log = pending.pop(0)
+            log.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(log, "a")
+            print(f"[train] {label}: start  log {log}\n        {' '.join(cmd)}", flush=True)
+            running.append((label, subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT), fh, log))
+        time.sleep(poll_s)
+        for item in list(running):
+            label, p, fh, log = item
+            if p.poll() is not None:
+                fh.close()
+                running.remove(item)
+                print(f"[train] {label}: exit {p.returncode}", flush=True)
+                if p.returncode != 0:
+                    raise SystemExit(f"training {label} failed; see {log}")
+
+
 def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
     """Train every seed that is not finished, ``--train-jobs`` processes at a time."""
     from agents.sac import CHECKPOINT_NAME, run_finished
 
-    pending = []
+    jobs = []
     for s in args.seeds:
         out = run_dir / f"seed{s}"
         if run_finished(out, args.steps):
             print(f"[train] seed {s}: finished, skipped ({out})")
             continue
         resume = (out / CHECKPOINT_NAME).exists()
-        pending.append((s, out, resume))
-    running: list[tuple[int, subprocess.Popen, object]] = []
-    while pending or running:
-        while pending and len(running) < args.train_jobs:
-            s, out, resume = pending.pop(0)
-            log = Path(args.log_dir) / f"sac_{args.tag}_seed{s}.log"
-            log.parent.mkdir(parents=True, exist_ok=True)
-            fh = open(log, "a")
-            cmd = train_cmd(args, s, out, resume)
-            print(f"[train] seed {s}: {'resume' if resume else 'start'}  log {log}\n        {' '.join(cmd)}", flush=True)
-            running.append((s, subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT), fh))
-        time.sleep(5)
-        for item in list(running):
-            s, p, fh = item
-            if p.poll() is not None:
-                fh.close()
-                running.remove(item)
-                print(f"[train] seed {s}: exit {p.returncode}", flush=True)
-                if p.returncode != 0:
-                    raise SystemExit(f"training seed {s} failed; see {args.log_dir}/sac_{args.tag}_seed{s}.log")
+        jobs.append((f"seed {s}" + (" (resume)" if resume else ""), train_cmd(args, s, out, resume),
+                     Path(args.log_dir) / f"sac_{args.tag}_seed{s}.log"))
+    run_jobs(jobs, args.train_jobs)
 
 
 # ------------------------------------------------------------------ 2. evaluation
@@ -235,7 +232,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
         base = [r for r in _records(full) if r["repeat"] < args.repeats and (ids is None or r["object_id"] in ids)]
         if base:
             base_dir = full
-    rows, sac_groups = [], []
+    sac_groups = []
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
                  "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2, "kt_scale": args.kt_scale or 1.0, "phi_residual_rad": args.phi_residual, "paper": PAPER,
