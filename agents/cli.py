@@ -9,11 +9,16 @@ import json
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
 
-    kwargs = {}
+    kwargs, overrides = {}, {}
     if args.checkpoint:
+        from agents.learned import checkpoint_task_overrides
+
         kwargs["checkpoint"] = args.checkpoint
+        overrides = checkpoint_task_overrides(args.checkpoint)  # the run's own episode settings
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
-                    base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs)
+                    base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
+    if overrides:
+        print(f"episode settings from the checkpoint's training run: {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
 

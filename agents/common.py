@@ -133,6 +133,7 @@ class TrainConfig:
     planner: str = "ggcnn"  # paper Sec. IV-A: GG-CNN grasp plans in the observation
     action_duration_s: float = 0.1  # ours (TaskConfig default): the paper does not give the time per step
     reward_scale: float = 1.0  # ours: 1 = the paper's Eq. 9 unscaled (SB2 does not scale rewards)
+    action_mode: str = "absolute"  # paper Eq. 8 (TaskConfig.action_mode); "residual" = ours, on the synergy
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of episode_steps)
     save_buffer: bool = True  # ours: store the replay buffer in checkpoints (exact resume; ~20 MB)
     num_threads: int = 1  # ours: torch threads (one core per run on the 2-core machine)
@@ -141,6 +142,25 @@ class TrainConfig:
     def to_dict(self) -> dict:
         """A JSON-able copy."""
         return dataclasses.asdict(self)
+
+    def task_config(self, **kw):
+        """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields)."""
+        from multifinger.task import TaskConfig
+
+        return TaskConfig(planner=self.planner, max_steps=self.episode_steps, action_duration_s=self.action_duration_s,
+                          action_mode=self.action_mode, **kw)
+
+
+def task_overrides_from_config(config: dict) -> dict:
+    """The evaluator's ``EvalSpec.task_overrides`` that reproduce a run's episode settings (its saved config)."""
+    from multifinger.task import TaskConfig
+
+    default = TaskConfig()
+    out = {}
+    for name in ("action_duration_s", "action_mode"):
+        if name in config and config[name] != getattr(default, name):
+            out[name] = config[name]
+    return out
 
 
 def config_from_dict(cls: type, data: dict) -> Any:

@@ -56,6 +56,14 @@ class SACPolicy(ActionPolicy):
         return a
 
 
+def checkpoint_task_overrides(checkpoint: str | Path) -> dict:
+    """``EvalSpec.task_overrides`` that give evaluation episodes the run's own settings (action mode, time per step)."""
+    from agents.common import load_checkpoint, task_overrides_from_config
+
+    data = load_checkpoint(checkpoint)
+    return task_overrides_from_config(data.get("config", {}))
+
+
 def _sac_factory(checkpoint: str | Path | None = None, **kwargs) -> Policy:
     if checkpoint is None:
         raise ValueError("policy 'sac' needs checkpoint=PATH (multifinger evaluate --checkpoint PATH)")

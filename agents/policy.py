@@ -53,6 +53,22 @@ class RandomPolicy(ActionPolicy):
         return rng.uniform(-1.0, 1.0, 6).astype(np.float32)
 
 
+class ConstantPolicy(ActionPolicy):
+    """The same normalised action every step (with ``action_mode="residual"``, zeros replay the synergy)."""
+
+    name = "constant"
+
+    def __init__(self, action=(0.0,) * 6) -> None:
+        a = np.asarray(action, dtype=np.float32)
+        if a.shape != (6,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"constant policy needs 6 finite action values, got {action!r}")
+        self.action = a
+
+    def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The fixed action."""
+        return self.action.copy()
+
+
 _REGISTRY: dict[str, Callable[..., Policy]] = {}
 
 
@@ -81,6 +97,7 @@ def _load_builtin() -> None:
     from agents import baseline  # noqa: F401  (registers itself)
 
     register_policy("random", lambda **_: RandomPolicy())
+    register_policy("constant", lambda **kw: ConstantPolicy(**kw))
     try:
         importlib.import_module("agents.learned")  # registers sac/masac/isac loaders (needs torch)
     except ModuleNotFoundError as exc:  # learned policies are optional until their module exists

@@ -80,11 +80,9 @@ def make_env(cfg: SACConfig, seed: int, object_ids=None):
 
     from envs.soft_grasp import SoftGraspEnv
     from multifinger.reward import RewardConfig
-    from multifinger.task import TaskConfig
 
     reward = RewardConfig() if cfg.reward_w2_per_m is None else RewardConfig(w2=cfg.reward_w2_per_m)
-    task = TaskConfig(planner=cfg.planner, max_steps=cfg.episode_steps, action_duration_s=cfg.action_duration_s,
-                      reward=reward)
+    task = cfg.task_config(reward=reward)
     raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task)
     inner = raw if cfg.phi_half_range_rad is None else ResidualPhiWrapper(raw, cfg.phi_half_range_rad)
     env = TransformedEnv(GymWrapper(inner, device="cpu"), InitTracker())
@@ -385,7 +383,7 @@ def config_from_args(args) -> SACConfig:
     """A :class:`SACConfig` from the ``multifinger train`` arguments."""
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
-                 "kt_scale", "phi_half_range_rad"):
+                 "kt_scale", "phi_half_range_rad", "action_mode"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v

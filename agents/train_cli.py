@@ -50,6 +50,9 @@ def register(sub) -> None:
     t.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
     t.add_argument("--action-duration", dest="action_duration_s", type=float, default=None,
                    help="seconds each action is held (default 0.1; the paper does not say)")
+    t.add_argument("--action-mode", dest="action_mode", choices=["absolute", "residual"], default=None,
+                   help="absolute = paper Eq. 8 (default); residual = the action perturbs the baseline synergy "
+                        "(ours, multifinger.task.ResidualConfig)")
     t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
                    help="multiply Eq. 9 rewards before learning (default 1)")
     t.add_argument("--reward-w2", dest="reward_w2_per_m", type=float, default=None,

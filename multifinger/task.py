@@ -29,6 +29,51 @@ NUM_GRASPS = 5  # paper Sec. IV-A: the top five GG-CNN grasps
 KT_CLIP = 200.0  # ours: |κ|, |τ| clipped to 200 1/m in observations (τ spikes where |v×a| is tiny)
 
 
+ACTION_MODES = ("absolute", "residual")
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    """The residual action map (ours, not the paper's): the action perturbs the baseline synergy.
+
+    With ``TaskConfig(action_mode="residual")`` step ``t`` of an episode has a *base* command that
+    replays the baseline synergy of Sec. V on a fixed clock — descend to the baseline's height with
+    the fingers open, close with F = 0.2, lift to the top of the height range — and the normalised
+    action a ∈ [−1, 1]^6 moves it: h = base + a0·``h_range_m`` (descend/close; ignored while lifting),
+    φ = base yaw + a1·``phi_range_rad``, f_i = 0.2 + a_{2+i}·``finger_range_rad`` (close/lift; the
+    fingers stay open during the descent).  a = 0 is the synergy.  Results: docs/sac.md.
+    """
+
+    descend_steps: int = 8  # ours: 0.8 s at 0.1 s/step covers the ≤ 9 cm descent at 0.5 m/s²
+    close_steps: int = 10  # ours: the baseline's 1 s closing time
+    open_command_rad: float = 0.0  # ours: the fingers' rest command during the descent
+    close_command_rad: float = 0.2  # paper Sec. V: the baseline closes with F = [0.2]*4
+    finger_reach_m: float = 0.08  # the baseline's: palm base this far above the object's centre
+    lift_speed_mps: float = 0.10  # the baseline's lift speed (TaskConfig.carry_speed_mps)
+    h_range_m: float = 0.03  # ours: ±3 cm on the baseline height
+    phi_range_rad: float = 0.3  # ours: ±0.3 rad (±17°) on the best grasp's wrist yaw
+    finger_range_rad: float = 0.2  # ours: F = 0.2 ± 0.2, i.e. [0, 0.4] (the command range's upper half)
+    base_xy: str = "object_centre"  # "object_centre" (the baseline's) or "grasp" (the best grasp's, as Eq. 8)
+
+    def __post_init__(self) -> None:
+        if self.descend_steps < 0 or self.close_steps < 0:
+            raise ValueError(f"descend_steps and close_steps must be >= 0, got {self.descend_steps}, {self.close_steps}")
+        for name in ("h_range_m", "phi_range_rad", "finger_range_rad", "lift_speed_mps", "finger_reach_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ResidualConfig.{name} must be finite and >= 0, got {v}")
+        if self.lift_speed_mps <= 0:
+            raise ValueError(f"ResidualConfig.lift_speed_mps must be positive, got {self.lift_speed_mps}")
+        if self.base_xy not in ("object_centre", "grasp"):
+            raise ValueError(f"ResidualConfig.base_xy must be 'object_centre' or 'grasp', got {self.base_xy!r}")
+
+    def phase(self, step: int) -> str:
+        """'descend', 'close' or 'lift' for the 0-based step index of an episode."""
+        if step < self.descend_steps:
+            return "descend"
+        return "close" if step < self.descend_steps + self.close_steps else "lift"
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """Episode settings; defaults are the paper's where it gives them."""
@@ -45,8 +90,12 @@ class TaskConfig:
     release_clearance_m: float = 0.02  # ours: object lowered to ~2 cm above the table before release
     settle_after_release_s: float = 1.5  # ours
     lifted_min_m: float = 0.03  # ours: "picked from its starting position" = at least 3 cm up at some point
+    action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F); "residual" (ours): see ResidualConfig
+    residual: ResidualConfig = field(default_factory=ResidualConfig)
 
     def __post_init__(self) -> None:
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {self.action_mode!r}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if not (math.isfinite(self.action_duration_s) and self.action_duration_s > 0):
@@ -105,6 +154,8 @@ class PickPlaceTask:
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
         self.max_lift_m = 0.0
         self.frozen = False
+        self.base_h_m = self.config.scene.wrist_height_max_m  # residual mode's base height (set at reset)
+        self.base_yaw_rad = 0.0
 
     # ------------------------------------------------------------------ action map (Eq. 8)
     def action_to_command(self, action) -> tuple[float, float, np.ndarray]:
@@ -115,6 +166,8 @@ class PickPlaceTask:
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
         a = np.clip(a, -1.0, 1.0)
+        if self.config.action_mode == "residual":
+            return self._residual_command(a)
         sc = self.config.scene
         h = sc.wrist_height_min_m + 0.5 * (a[0] + 1.0) * (sc.wrist_height_max_m - sc.wrist_height_min_m)
         phi = 0.5 * (a[1] + 1.0) * (math.pi / 2)  # paper Eq. 8: φ in [0, π/2]
@@ -122,8 +175,26 @@ class PickPlaceTask:
         f = g.command_min_rad + 0.5 * (a[2:] + 1.0) * (g.command_max_rad - g.command_min_rad)
         return float(h), float(phi), f
 
+    def _residual_command(self, a: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """The residual map of :class:`ResidualConfig` at the current step ``self.t``."""
+        r, sc = self.config.residual, self.config.scene
+        g = sc.gripper
+        phase = r.phase(self.t)
+        if phase == "lift":
+            h = sc.wrist_height_max_m
+        else:
+            h = float(np.clip(self.base_h_m + a[0] * r.h_range_m, sc.wrist_height_min_m, sc.wrist_height_max_m))
+        phi = self.base_yaw_rad + float(a[1]) * r.phi_range_rad
+        if phase == "descend":
+            f = np.full(NUM_FINGERS, r.open_command_rad)
+        else:
+            f = np.clip(r.close_command_rad + a[2:] * r.finger_range_rad, g.command_min_rad, g.command_max_rad)
+        return float(h), float(phi), f
+
     def command_to_action(self, h_m: float, phi_rad: float, fingers) -> np.ndarray:
-        """Inverse of :meth:`action_to_command` (for scripted policies and tests)."""
+        """Inverse of :meth:`action_to_command` (for scripted policies and tests; absolute mode only)."""
+        if self.config.action_mode != "absolute":
+            raise ValueError(f"command_to_action inverts the absolute map only, not action_mode={self.config.action_mode!r}")
         sc = self.config.scene
         g = sc.gripper
         a0 = 2.0 * (h_m - sc.wrist_height_min_m) / (sc.wrist_height_max_m - sc.wrist_height_min_m) - 1.0
@@ -145,6 +216,13 @@ class PickPlaceTask:
             gx, gy, yaw = self.grasps[0].x_m, self.grasps[0].y_m, grasp_to_wrist_yaw(self.grasps[0].yaw_rad)
         else:  # nothing graspable seen: stay over the capture point (documented fallback)
             gx, gy, yaw = *self.scene.config.pick_centre_m, 0.0
+        if self.config.action_mode == "residual":  # the synergy's base: its XY and height rule
+            r, c = self.config.residual, sc.object_state().centre_m
+            if r.base_xy == "object_centre":
+                gx, gy = float(c[0]), float(c[1])
+            cfg = self.config.scene
+            self.base_h_m = float(np.clip(c[2] + r.finger_reach_m, cfg.wrist_height_min_m, cfg.wrist_height_max_m))
+            self.base_yaw_rad = float(yaw)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
         self.t = 0
@@ -153,9 +231,10 @@ class PickPlaceTask:
         self.initial_state = st
         return self.observation(), self.info()
 
-    def apply_command(self, h_m: float, phi_rad: float, fingers, duration_s: float | None = None) -> None:
+    def apply_command(self, h_m: float, phi_rad: float, fingers, duration_s: float | None = None,
+                      speed_mps: float | None = None) -> None:
         """Send (h, φ, F) at the episode's wrist XY and simulate one action period."""
-        self.scene.command_wrist(self.wrist_xy[0], self.wrist_xy[1], h_m, phi_rad)
+        self.scene.command_wrist(self.wrist_xy[0], self.wrist_xy[1], h_m, phi_rad, speed_mps)
         self.scene.command_fingers(fingers)
         self.scene.advance(self.config.action_duration_s if duration_s is None else duration_s)
         self.max_lift_m = max(self.max_lift_m, self.scene.lift_height_m())
@@ -163,7 +242,10 @@ class PickPlaceTask:
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply one normalised action; returns (obs, reward, terminated, truncated, info)."""
         h, phi, f = self.action_to_command(action)
-        self.apply_command(h, phi, f)
+        speed = None
+        if self.config.action_mode == "residual" and self.config.residual.phase(self.t) == "lift":
+            speed = self.config.residual.lift_speed_mps
+        self.apply_command(h, phi, f, speed_mps=speed)
         self.t += 1
         r = self.reward()
         truncated = self.t >= self.config.max_steps

@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--runs", default=str(ROOT / "runs" / "multiagent"))
     p.add_argument("--results", default=str(ROOT / "results" / "multiagent"))
     p.add_argument("--sac-results", default=str(ROOT / "results" / "sac"), help="where the SAC/baseline summary is")
-    p.add_argument("--log-dir", default="/work/logs")
+    p.add_argument("--log-dir", default=str(ROOT / "runs" / "multiagent" / "logs"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     t0 = time.perf_counter()

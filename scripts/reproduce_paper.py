@@ -49,6 +49,8 @@ def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> l
            "--steps", str(args.steps), "--planner", args.planner, "--out", str(out), "--no-progress"]
     if args.action_duration is not None:
         cmd += ["--action-duration", str(args.action_duration)]
+    if args.action_mode is not None:
+        cmd += ["--action-mode", args.action_mode]
     if args.reward_scale is not None:
         cmd += ["--reward-scale", str(args.reward_scale)]
     if args.reward_w2 is not None:
@@ -95,13 +97,16 @@ def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
             continue
         resume = (out / CHECKPOINT_NAME).exists()
         jobs.append((f"seed {s}" + (" (resume)" if resume else ""), train_cmd(args, s, out, resume),
-                     Path(args.log_dir) / f"sac_{args.tag}_seed{s}.log"))
+                     Path(args.log_dir or run_dir / "logs") / f"sac_{args.tag}_seed{s}.log"))
     run_jobs(jobs, args.train_jobs)
 
 
 # ------------------------------------------------------------------ 2. evaluation
 def _task_overrides(args: argparse.Namespace) -> dict:
-    return {} if args.action_duration is None else {"action_duration_s": args.action_duration}
+    out = {} if args.action_duration is None else {"action_duration_s": args.action_duration}
+    if args.action_mode not in (None, "absolute"):
+        out["action_mode"] = args.action_mode
+    return out
 
 
 def baseline_spec(args: argparse.Namespace):
@@ -353,6 +358,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
     p.add_argument("--tag", default="paper", help="name of this configuration (folders and result files)")
     p.add_argument("--action-duration", type=float, default=None, help="TaskConfig.action_duration_s (default 0.1)")
+    p.add_argument("--action-mode", choices=["absolute", "residual"], default=None,
+                   help="absolute = paper Eq. 8 (default); residual = perturb the baseline synergy (ours)")
     p.add_argument("--reward-scale", type=float, default=None)
     p.add_argument("--phi-residual", type=float, default=None, help="φ as ± this residual (rad) on the best grasp's yaw")
     p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
@@ -364,7 +371,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--skip-baseline", action="store_true")
     p.add_argument("--runs", default=str(ROOT / "runs" / "sac"))
     p.add_argument("--results", default=str(ROOT / "results" / "sac"))
-    p.add_argument("--log-dir", default="/work/logs")
+    p.add_argument("--log-dir", default=None, help="training logs (default: RUNS/TAG/logs)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     run_dir = Path(args.runs) / args.tag

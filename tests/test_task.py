@@ -154,3 +154,38 @@ def test_second_writer_on_a_folder_is_refused(tmp_path):
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another evaluation holds the folder
         with pytest.raises(RuntimeError, match="another evaluation is writing"):
             evaluate(EvalSpec(policy="baseline", repeats=1, limit=1, planner="geometric"), tmp_path, progress=False)
+
+
+def test_residual_action_map_follows_the_synergy_clock():
+    from multifinger.task import ResidualConfig
+
+    r = ResidualConfig()
+    t = PickPlaceTask(TaskConfig(planner="geometric", action_mode="residual"))
+    try:
+        t.reset(300, seed=3)
+        centre = t.scene.object_state().centre_m
+        # hand-computed base: palm 8 cm above the centre, clipped to [11, 20] cm; XY = the object's centre
+        assert t.base_h_m == pytest.approx(min(max(centre[2] + 0.08, 0.11), 0.20))
+        assert t.wrist_xy == pytest.approx((centre[0], centre[1]), abs=1e-4)  # it settles on by microns
+        a = np.array([1.0, -1.0, 1.0, -1.0, 0.5, 0.0])
+        t.t = 0  # descend: fingers open whatever the action, h and φ moved by the residual
+        h, phi, f = t.action_to_command(a)
+        assert h == pytest.approx(min(t.base_h_m + 0.03, 0.20))
+        assert phi == pytest.approx(t.base_yaw_rad - 0.3)
+        assert np.allclose(f, 0.0)
+        t.t = r.descend_steps  # close: F = 0.2 ± 0.2
+        _, _, f = t.action_to_command(a)
+        assert np.allclose(f, [0.4, 0.0, 0.3, 0.2])
+        t.t = r.descend_steps + r.close_steps  # lift: h = top of the range regardless of a0
+        h, _, f = t.action_to_command(a)
+        assert h == pytest.approx(0.20) and np.allclose(f, [0.4, 0.0, 0.3, 0.2])
+        h0, phi0, f0 = t.action_to_command(np.zeros(6))  # a = 0 is the synergy
+        assert (h0, phi0) == pytest.approx((0.20, t.base_yaw_rad)) and np.allclose(f0, 0.2)
+        with pytest.raises(ValueError, match="absolute"):
+            t.command_to_action(0.15, 0.0, [0.0] * 4)
+    finally:
+        t.scene.close()
+    with pytest.raises(ValueError, match="action_mode"):
+        TaskConfig(action_mode="relative")
+    with pytest.raises(ValueError, match="base_xy"):
+        ResidualConfig(base_xy="camera")

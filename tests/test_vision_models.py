@@ -54,3 +54,37 @@ def test_bad_input_raises():
         m(torch.zeros(1, 1, 300, 300, dtype=torch.int64))
     with pytest.raises(ValueError, match="unknown architecture"):
         build_model("resnet")
+
+
+def test_fused_last_layer_matches_float64_reference_at_both_precisions():
+    # independent truth: the plain ConvTranspose2d + 2x2 Conv2d stack evaluated in float64
+    torch.manual_seed(3)
+    m = GGCNN().eval()
+    x = torch.randn(1, 1, 300, 300)
+    ref = m.double().forward_reference(x.double())
+    m = m.float()
+    with torch.inference_mode():
+        m.fast_dtype = None
+        fp32 = m(x)
+        m.fast_dtype = torch.bfloat16
+        bf16 = m(x)
+        m.fast_dtype = None
+        again = m(x)  # the weight cache must follow fast_dtype back
+    for f, b, a, r in zip(fp32, bf16, again, ref):
+        scale = float(r.abs().max())
+        assert f.dtype == torch.float32 and b.dtype == torch.float32
+        assert float((f.double() - r).abs().max()) < 1e-5 * max(scale, 1.0)
+        assert torch.equal(f, a)
+        err = float((b.double() - r).abs().max())
+        assert 1e-7 < err < 2e-2 * max(scale, 1.0)  # bfloat16 really ran, and stayed within ~1 %
+
+
+def test_weight_cache_follows_weight_updates():
+    torch.manual_seed(4)
+    m = GGCNN().eval()
+    x = torch.randn(1, 1, 60, 60)
+    with torch.no_grad():
+        before = m(x)[0].clone()
+        m.pos_output.bias.add_(1.0)  # in-place update: the cached tap weights must be rebuilt
+        after = m(x)[0]
+    assert torch.allclose(after, before + 1.0, atol=1e-5)

@@ -95,3 +95,16 @@ def test_shipped_weights_load():
     planner = GGCNNPlanner()
     gs = planner.plan(_frame(), k=5)
     assert all(isinstance(g, Grasp) for g in gs)
+
+
+def test_planner_precision_option():
+    import pytest
+
+    from multifinger.vision.planner import GGCNNPlanner, bf16_is_fast, resolve_precision
+
+    assert resolve_precision("fp32") == "fp32" and resolve_precision("bf16") == "bf16"
+    assert resolve_precision("auto") == ("bf16" if bf16_is_fast() else "fp32")
+    assert GGCNNPlanner(precision="bf16").model.fast_dtype is not None
+    assert GGCNNPlanner().model.fast_dtype is None
+    with pytest.raises(ValueError, match="precision must be one of"):
+        GGCNNPlanner(precision="int8")

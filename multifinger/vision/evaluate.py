@@ -24,6 +24,8 @@ import cv2
 import numpy as np
 import torch
 
+from multifinger.atomic import atomic_write_json
+
 from .base import GeometricPlanner
 from .checkpoints import SHIPPED_WEIGHTS
 from .data import make_scene
@@ -80,13 +82,14 @@ def _timing(planner: GGCNNPlanner, frames, n: int = 100) -> dict:
     return {"median_ms": 1000 * float(np.median(ts)), "p90_ms": 1000 * float(np.percentile(ts, 90)), "n": n}
 
 
-def evaluate(weights=None, n_objects: int | None = None, seed: int = 1000, execute: bool = True, progress: bool = True) -> dict:
+def evaluate(weights=None, n_objects: int | None = None, seed: int = 1000, execute: bool = True, progress: bool = True,
+             precision: str = "fp32") -> dict:
     from tqdm import tqdm
 
     from multifinger.objects import load_split
 
     entries = load_split("test")[: n_objects or None]
-    ggcnn = GGCNNPlanner(weights)
+    ggcnn = GGCNNPlanner(weights, precision=precision)
     geo = GeometricPlanner()
     rows, frames = [], []
     it = tqdm(entries, desc="test objects") if progress else entries
@@ -125,7 +128,16 @@ def evaluate(weights=None, n_objects: int | None = None, seed: int = 1000, execu
     if execute:
         out["ggcnn_held_rate"] = sum(r["ggcnn_held"] for r in rows) / n
         out["geometric_held_rate"] = sum(r["geometric_held"] for r in rows) / n
+    out["precision"] = ggcnn.precision
     out["inference"] = _timing(ggcnn, frames, 100)
+    # both precisions timed in this one run, interleaved in blocks, so their ratio is not skewed by load drift
+    others = {p: GGCNNPlanner(weights, precision=p) for p in ("fp32", "bf16")}
+    blocks = {p: [] for p in others}
+    for _ in range(5):
+        for p, pl in others.items():
+            blocks[p].append(_timing(pl, frames, 20)["median_ms"])
+    out["inference_by_precision"] = {p: {"median_of_block_medians_ms": float(np.median(v)), "block_medians_ms": v}
+                                     for p, v in blocks.items()}
     summary_path = Path(weights or SHIPPED_WEIGHTS).with_suffix(".json")
     if summary_path.exists():
         s = json.loads(summary_path.read_text())
@@ -143,20 +155,24 @@ def main(argv=None) -> dict:
     ap.add_argument("--n-objects", type=int, default=None, help="first N test objects (default: all 100)")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--no-execute", action="store_true")
+    ap.add_argument("--precision", choices=["fp32", "bf16", "auto"], default="fp32",
+                    help="GG-CNN last-layer precision of the evaluated planner (both are timed regardless)")
     ap.add_argument("--out", default=None, help="also write the JSON here")
     a = ap.parse_args(argv)
-    res = evaluate(a.weights, a.n_objects, a.seed, not a.no_execute)
+    res = evaluate(a.weights, a.n_objects, a.seed, not a.no_execute, precision=a.precision)
     print(f"{'metric':40s} {'value':>12s}  target")
     print(f"{'(a) Cornell-style top-1 accuracy':40s} {res['cornell_accuracy']:12.3f}  >= 0.80")
     if "ggcnn_held_rate" in res:
         print(f"{'(b) GG-CNN top-1 held rate':40s} {res['ggcnn_held_rate']:12.3f}  >= 0.70")
         print(f"{'(b) GeometricPlanner held rate':40s} {res['geometric_held_rate']:12.3f}  (baseline)")
-    print(f"{'(c) plan() median ms, 1 thread':40s} {res['inference']['median_ms']:12.2f}  < 15")
+    print(f"{'(c) plan() median ms, 1 thread':40s} {res['inference']['median_ms']:12.2f}  < 15  ({res['precision']})")
+    for p, v in res["inference_by_precision"].items():
+        print(f"{'(c) plan() ms, ' + p + ' (5 blocks x 20)':40s} {v['median_of_block_medians_ms']:12.2f}  < 15")
     if res.get("train_wall_s") is not None:
         print(f"{'(d) training wall-clock s':40s} {res['train_wall_s']:12.1f}")
         print(f"{'(d) training images / dataset MB':40s} {res['train_images']:6d} / {res['dataset_bytes'] / 1e6:5.1f}")
     if a.out:
-        Path(a.out).write_text(json.dumps(res, indent=2))
+        atomic_write_json(a.out, res)
     print(json.dumps({k: v for k, v in res.items() if k != "per_object"}))
     return res
 

@@ -68,6 +68,80 @@ def _heads_2x2_gemm(x: torch.Tensor, heads) -> tuple[torch.Tensor, ...]:
     return tuple(out[:, i : i + 1] for i in range(nh))
 
 
+def _fusable(t: nn.ConvTranspose2d, heads) -> bool:
+    """Whether :func:`_transposed_conv_relu_heads` applies to this layer and these heads."""
+    k, s, p, op = t.kernel_size[0], t.stride[0], t.padding[0], t.output_padding[0]
+    return (
+        t.kernel_size[0] == t.kernel_size[1] and t.stride[0] == t.stride[1] and t.padding[0] == t.padding[1]
+        and t.output_padding[0] == t.output_padding[1] and k % s == 0 and s >= 2 and op <= p
+        and all(h.kernel_size == (2, 2) and h.stride == (1, 1) and h.padding == (0, 0) for h in heads)
+    )
+
+
+def _conv_relu(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, padding: int) -> torch.Tensor:
+    """``relu(conv2d(x, w, b))``; without autograd on CPU, oneDNN's fused convolution + ReLU."""
+    if not torch.is_grad_enabled() and x.device.type == "cpu":
+        fused = getattr(torch.ops.mkldnn, "_convolution_pointwise", None)
+        if fused is not None:
+            try:
+                return fused(x, w, b, [padding, padding], [1, 1], [1, 1], 1, "relu", [], "")
+            except RuntimeError:  # an unsupported dtype/layout on this build: the plain path below
+                pass
+    return F.conv2d(x, w, b, padding=padding).relu_()
+
+
+def _phase_weights(t: nn.ConvTranspose2d, heads, dt: torch.dtype):
+    """The phase-stacked convolution weight, its bias, the heads' tap matrix and the heads' bias."""
+    w = t.weight
+    cin, cout, k, _ = w.shape
+    s = t.stride[0]
+    n = k // s
+    # weight[ci, co, s*j + r_y, s*l + r_x]; tap j sits at input offset -j, i.e. correlation index n-1-j
+    w6 = w.reshape(cin, cout, n, s, n, s).flip(2).flip(4)
+    wc = w6.permute(3, 5, 1, 0, 2, 4).reshape(s * s * cout, cin, n, n)  # output channel = (r_y, r_x, c_out)
+    hw = torch.cat([h.weight for h in heads], 0)  # (nh, c_out, 2, 2)
+    wm = hw.permute(2, 3, 0, 1).reshape(-1, cout)  # rows ordered (d_y, d_x, head)
+    return (wc.to(dt).contiguous(memory_format=torch.channels_last), t.bias.repeat(s * s).to(dt),
+            wm.to(dt).contiguous(), torch.cat([h.bias for h in heads], 0))
+
+
+def _transposed_conv_relu_heads(x, t: nn.ConvTranspose2d, heads, compute_dtype: torch.dtype | None = None, weights=None):
+    """``heads(relu(t(x)))`` without building the 32-channel full-resolution feature map.
+
+    The transposed convolution is computed phase by phase (as in :func:`_transposed_conv_subpixel`,
+    phases stacked as channels ``(r_y, r_x, c_out)``) with the ReLU fused in.  Because the heads are
+    linear, one GEMM then maps every coarse pixel's ``c_out`` features of every phase to the
+    ``4·n_heads`` responses of the heads' 2×2 taps; only those (16 channels instead of 32) are
+    pixel-shuffled (after a contiguous cast to float32: casting inside the strided
+    copy is 5× slower), and four shifted sums finish the
+    2×2 heads.  ``compute_dtype`` (e.g. ``torch.bfloat16``) runs the phase convolution and the GEMM in
+    that dtype (oneDNN accumulates in float32; on CPUs with AMX/AVX512-BF16 this is several times
+    faster); the tap sums and the outputs are float32.  ``weights``: a cached :func:`_phase_weights`.
+    """
+    cin, cout, k, _ = t.weight.shape
+    s, p, op = t.stride[0], t.padding[0], t.output_padding[0]
+    n = k // s
+    dt = compute_dtype or x.dtype
+    wc, bc, wm, hb = weights if weights is not None else _phase_weights(t, heads, dt)
+    z = _conv_relu(x.to(dt).contiguous(memory_format=torch.channels_last), wc, bc, n - 1)
+    bsz, _, ci, cj = z.shape
+    ntap = wm.shape[0]
+    nh = ntap // 4
+    # (ntap, B·ci·cj·s²) = wm @ zᵀ, i.e. memory (tap, b, i, j, r_y, r_x): the shuffle below moves runs of s
+    taps = torch.matmul(wm, z.permute(0, 2, 3, 1).reshape(-1, cout).t()).to(x.dtype)  # contiguous cast: fast
+    full = torch.empty(ntap, bsz, ci, s, cj, s, dtype=x.dtype, device=x.device)
+    full.copy_(taps.view(ntap, bsz, ci, cj, s, s).permute(0, 1, 2, 4, 3, 5))
+    # full[(d_y, d_x, head), b, Y, X]: Y = s·i + r_y is the uncropped row; the layer's output row is Y − p
+    f = full.view(2, 2, nh, bsz, ci * s, cj * s)
+    hh = (x.shape[-2] - 1) * s - 2 * p + k + op - 1  # heads' output rows (the 2×2 heads drop one)
+    ww = (x.shape[-1] - 1) * s - 2 * p + k + op - 1
+    out = f[0, 0, :, :, p : p + hh, p : p + ww] + hb.view(nh, 1, 1, 1)
+    out += f[0, 1, :, :, p : p + hh, p + 1 : p + 1 + ww]
+    out += f[1, 0, :, :, p + 1 : p + 1 + hh, p : p + ww]
+    out += f[1, 1, :, :, p + 1 : p + 1 + hh, p + 1 : p + 1 + ww]
+    return tuple(out[i].unsqueeze(1) for i in range(nh))
+
+
 def _check_input(x: torch.Tensor) -> None:
     if not isinstance(x, torch.Tensor):
         raise TypeError(f"expected a torch.Tensor of shape (B, 1, H, W), got {type(x).__name__}")
@@ -122,17 +196,34 @@ class GGCNN(_FourHeads):
             if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
                 nn.init.xavier_uniform_(m.weight, gain=1.0)
 
+    #: dtype of the last decoder layer's phase convolution in :meth:`forward` (None = float32);
+    #: see :func:`_transposed_conv_relu_heads`.  Not part of the state dict.
+    fast_dtype: torch.dtype | None = None
+
     def forward(self, x: torch.Tensor):
         """Fast path: mathematically identical to :meth:`forward_reference` (see module notes)."""
         _check_input(x)
         for layer in (self.conv1, self.conv2, self.conv3, self.convt1, self.convt2):
             x = F.relu(layer(x))
-        t = self.convt3
-        x = _transposed_conv_subpixel(
-            x.contiguous(memory_format=torch.channels_last),
-            t.weight, t.bias, t.stride[0], t.padding[0], t.output_padding[0], relu=True,
-        )
-        return _heads_2x2_gemm(x, [getattr(self, n) for n in HEAD_NAMES])
+        t, heads = self.convt3, [getattr(self, n) for n in HEAD_NAMES]
+        if _fusable(t, heads):
+            return _transposed_conv_relu_heads(x, t, heads, self.fast_dtype, self._cached_phase_weights(t, heads))
+        x = _transposed_conv_subpixel(x.contiguous(memory_format=torch.channels_last),
+                                      t.weight, t.bias, t.stride[0], t.padding[0], t.output_padding[0], relu=True)
+        return _heads_2x2_gemm(x, heads)
+
+    def _cached_phase_weights(self, t, heads):
+        """Re-arranged last-layer weights, cached while no gradient is recorded and no weight changed."""
+        if torch.is_grad_enabled():
+            return None  # training: rebuild every call so gradients reach the original parameters
+        params = [t.weight, t.bias] + [q for h in heads for q in (h.weight, h.bias)]
+        key = (self.fast_dtype, tuple((q.data_ptr(), q._version, q.device) for q in params))
+        cache = self.__dict__.get("_phase_cache")
+        if cache is None or cache[0] != key:
+            with torch.no_grad():
+                cache = (key, _phase_weights(t, heads, self.fast_dtype or t.weight.dtype))
+            self.__dict__["_phase_cache"] = cache
+        return cache[1]
 
     def forward_reference(self, x: torch.Tensor):
         """Straightforward layer-by-layer evaluation with ``nn.ConvTranspose2d`` (slow on CPU)."""

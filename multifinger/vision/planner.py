@@ -8,6 +8,11 @@ maxima (min distance 20 px, Q > 0.2) → top-k by quality → world coordinates 
 camera model.  Fewer than ``k`` grasps are returned when fewer maxima pass the threshold; use
 :func:`grasps_to_array` for a fixed-size, masked observation.
 
+Precision: ``precision="fp32"`` (default; the numbers recorded for the envs and the protocol used it)
+or ``"bf16"``: GG-CNN's last decoder layer and its heads' GEMM run in bfloat16 (oneDNN, float32
+accumulation), everything else in float32 — on CPUs with AMX/AVX512-BF16 the network is ~2× faster;
+``"auto"`` picks bf16 exactly there.  Measured effect on the grasps: docs/vision.md.
+
 Threads: the planner never changes torch's global thread count on import; pass ``num_threads``
 to pin it *during* each ``plan`` call (restored afterwards).
 """
@@ -29,7 +34,8 @@ from .data import object_centre_uv
 from .labels import table_depth_estimate
 from .processing import CROP_SIZE, Crop, find_grasp_peaks, postprocess_maps, preprocess_depth, validate_depth
 
-__all__ = ["GGCNNPlanner", "Grasp", "GraspPlanner", "GeometricPlanner", "grasps_to_array", "PlanMaps", "torch_threads"]
+__all__ = ["GGCNNPlanner", "Grasp", "GraspPlanner", "GeometricPlanner", "grasps_to_array", "PlanMaps", "torch_threads",
+           "PRECISIONS", "bf16_is_fast", "resolve_precision"]
 
 
 @contextlib.contextmanager
@@ -44,6 +50,24 @@ def torch_threads(n: int | None):
         yield
     finally:
         torch.set_num_threads(prev)
+
+
+PRECISIONS = ("fp32", "bf16", "auto")
+
+
+def bf16_is_fast() -> bool:
+    """Whether this CPU has native bfloat16 matrix instructions (AMX or AVX512-BF16)."""
+    try:
+        return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
+    except AttributeError:  # an older torch without the probes
+        return False
+
+
+def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
+    """``"auto"`` → ``"bf16"`` on CPUs with native bfloat16 support, else ``"fp32"``; others unchanged."""
+    if precision == "auto":
+        return "bf16" if torch.device(device).type == "cpu" and bf16_is_fast() else "fp32"
+    return precision
 
 
 @dataclass(frozen=True)
@@ -68,9 +92,12 @@ class GGCNNPlanner:
         min_distance: int = 20,
         threshold: float = 0.2,
         num_threads: int | None = None,
+        precision: str = "fp32",
     ) -> None:
         if crop not in ("object", "centre"):
             raise ValueError(f"crop must be 'object' or 'centre', got {crop!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
         if isinstance(weights, torch.nn.Module):
             self.model = weights.to(device).eval()
             self.weights_path = None
@@ -82,6 +109,9 @@ class GGCNNPlanner:
         self.min_distance = min_distance
         self.threshold = threshold
         self.num_threads = num_threads
+        self.precision = resolve_precision(precision, self.device)
+        if hasattr(self.model, "fast_dtype"):  # GG-CNN's fused last layer; GG-CNN2 always runs float32
+            self.model.fast_dtype = torch.bfloat16 if self.precision == "bf16" else None
 
     def crop_centre(self, depth: np.ndarray):
         if self.crop == "centre":
