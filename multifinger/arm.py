@@ -122,6 +122,12 @@ def damped_least_squares_ik(target: np.ndarray, q0: np.ndarray, tool_offset: np.
     return q, err
 
 
+def wrist_down_matrix(yaw_rad: float) -> np.ndarray:
+    """Rotation matrix of :func:`wrist_down_quaternion`: Rz(yaw) · Rx(π), in closed form."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
 def wrist_down_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
     """Orientation (x, y, z, w) of a tool frame whose z points down, turned by ``yaw_rad`` about world z."""
     rot = Rotation.from_euler("z", yaw_rad) * Rotation.from_euler("x", math.pi)
@@ -181,7 +187,7 @@ class TM5Arm:
         """Joint angles placing the tool frame at ``position_m`` pointing down with ``yaw_rad``."""
         q0 = np.asarray(HOME_JOINTS_RAD if seed is None else seed, dtype=float)
         target = np.eye(4)
-        target[:3, :3] = Rotation.from_quat(wrist_down_quaternion(yaw_rad)).as_matrix()
+        target[:3, :3] = wrist_down_matrix(yaw_rad)
         target[:3, 3] = np.asarray(position_m, dtype=float) - np.asarray(self.config.base_position_m)
         q, err = damped_least_squares_ik(target, q0, self.tool_offset, self.lower, self.upper)
         self.last_ik_error = err

@@ -10,12 +10,29 @@ import time
 import numpy as np
 import pybullet as pb
 
+from multifinger import scene as scene_module
 from multifinger.config import SceneConfig
 from multifinger.scene import GraspScene
 
 
 def _machine() -> str:
     return f"{platform.machine()} {os.cpu_count()} cpu, {platform.processor() or platform.system()}, python {platform.python_version()}"
+
+
+class _TimedBullet:
+    """Stands in for the ``pybullet`` module inside :mod:`multifinger.scene`, timing ``stepSimulation``."""
+
+    def __init__(self) -> None:
+        self.physics_s = 0.0
+
+    def __getattr__(self, name: str):
+        return getattr(pb, name)
+
+    def stepSimulation(self, *args, **kwargs):  # noqa: N802 - pybullet's name
+        t = time.perf_counter()
+        out = pb.stepSimulation(*args, **kwargs)
+        self.physics_s += time.perf_counter() - t
+        return out
 
 
 def grasp_pose(scene: GraspScene, object_id: int, seed: int) -> None:
@@ -35,7 +52,7 @@ def bench_scene(object_ids=(300, 450, 550, 900), seconds_per_object: float = 5.0
     scene = GraspScene(config)
     dt = scene.dt
     n = int(round(seconds_per_object / dt))
-    raw, ours, active = [], [], []
+    raw, ours, active, hold_own, active_own = [], [], [], [], []
     for _ in range(repeats):
         for oid in object_ids:
             grasp_pose(scene, oid, seed=oid)
@@ -50,19 +67,25 @@ def bench_scene(object_ids=(300, 450, 550, 900), seconds_per_object: float = 5.0
             # "hold" re-sends unchanged commands (the servos' targets stay put, as raw stepping does);
             # "active" changes the wrist height and finger commands every period (IK + servo updates).
             periods = int(round(seconds_per_object / 0.1))
-            c = scene.object_state().centre_m
-            h0 = scene.wrist_pose()[0][2]
-            for mode, store in (("hold", ours), ("active", active)):
-                t = time.perf_counter()
-                for k in range(periods):
-                    wiggle = 0.0005 * (k % 2) if mode == "active" else 0.0
-                    scene.command_wrist(c[0], c[1], h0 + wiggle, 0.0)
-                    scene.command_fingers([0.2 + 2 * wiggle] * 4)
-                    scene.advance(0.1)
-                    scene.curvature_torsion()
-                    scene.tip_positions()
-                    scene.object_state()
-                store.append(periods * int(round(0.1 / dt)) / (time.perf_counter() - t))
+            x0, y0, h0, yaw0 = scene.wrist_target
+            for mode, store, own in (("hold", ours, hold_own), ("active", active, active_own)):
+                timer = _TimedBullet()
+                scene_module.pb = timer  # the scene's own Python time = loop time − time inside stepSimulation
+                try:
+                    t = time.perf_counter()
+                    for k in range(periods):
+                        wiggle = 0.0005 * (k % 2) if mode == "active" else 0.0
+                        scene.command_wrist(x0, y0, h0 + wiggle, yaw0)
+                        scene.command_fingers([0.2 + 2 * wiggle] * 4)
+                        scene.advance(0.1)
+                        scene.curvature_torsion()
+                        scene.tip_positions()
+                        scene.object_state()
+                    wall = time.perf_counter() - t
+                finally:
+                    scene_module.pb = pb
+                store.append(periods * int(round(0.1 / dt)) / wall)
+                own.append(100.0 * (wall - timer.physics_s) / timer.physics_s)
     scene.close()
     raw_sps, scene_sps, active_sps = float(np.median(raw)), float(np.median(ours)), float(np.median(active))
     return {
@@ -74,6 +97,8 @@ def bench_scene(object_ids=(300, 450, 550, 900), seconds_per_object: float = 5.0
         "active_steps_per_s": round(active_sps, 1),
         "active_real_time_factor": round(active_sps * dt, 2),
         "active_overhead_pct": round(100.0 * (raw_sps / active_sps - 1.0), 1),
+        "own_time_pct": round(float(np.median(hold_own)), 1),
+        "active_own_time_pct": round(float(np.median(active_own)), 1),
         "time_step_s": dt,
         "objects": list(object_ids),
         "repeats": repeats,
@@ -86,7 +111,8 @@ def main(argv: list[str] | None = None) -> dict:
     res = bench_scene()
     print(f"{'metric':<24}{'value':>12}")
     for k in ("raw_steps_per_s", "scene_steps_per_s", "real_time_factor", "raw_real_time_factor", "overhead_pct",
-              "active_steps_per_s", "active_real_time_factor", "active_overhead_pct"):
+              "active_steps_per_s", "active_real_time_factor", "active_overhead_pct", "own_time_pct",
+              "active_own_time_pct"):
         print(f"{k:<24}{res[k]:>12}")
     print(json.dumps(res))
     return res

@@ -62,7 +62,25 @@ MIN_POINTS: int = 2
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.sum(x * x, axis=-1))
+    return np.sqrt(np.einsum("...i,...i->...", x, x))
+
+
+def _gradient(x: np.ndarray) -> np.ndarray:
+    """``np.gradient(x, axis=-2)`` (unit step, edge_order=1) without its per-call overhead."""
+    g = np.empty_like(x)
+    g[..., 1:-1, :] = 0.5 * (x[..., 2:, :] - x[..., :-2, :])
+    g[..., 0, :] = x[..., 1, :] - x[..., 0, :]
+    g[..., -1, :] = x[..., -1, :] - x[..., -2, :]
+    return g
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis of 3-vectors, without its per-call overhead."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def curvature_torsion(
@@ -90,15 +108,15 @@ def curvature_torsion(
     # Centre and scale each chain: translation does not change kappa/tau and both scale as
     # 1/length, so computing on unit-sized chains avoids overflow/underflow of |v|^3, |v x a|^2.
     p = p - p.mean(axis=-2, keepdims=True)
-    v = np.gradient(p, axis=-2)
+    v = _gradient(p)
     length = np.max(_norm(v), axis=-1)  # (...,); 0 for a chain of coincident points
     has_length = (length > 0)[..., None]
     safe_length = np.where(length > 0, length, 1.0)[..., None]
     v = v / safe_length[..., None]  # derivatives are linear, so a and a_dot follow the scaling
-    a = np.gradient(v, axis=-2)
-    a_dot = np.gradient(a, axis=-2)
+    a = _gradient(v)
+    a_dot = _gradient(a)
 
-    cross = np.cross(v, a)
+    cross = _cross(v, a)
     cross_norm = _norm(cross)
     v_norm = _norm(v)
     ok = has_length & (cross_norm > rtol) & (v_norm > rtol)
@@ -106,7 +124,7 @@ def curvature_torsion(
     kappa = np.zeros(cross_norm.shape)
     np.divide(cross_norm, v_norm**3, out=kappa, where=ok)
 
-    triple = np.sum(cross * a_dot, axis=-1)
+    triple = np.einsum("...i,...i->...", cross, a_dot)
     turning = np.abs(triple) > rtol * cross_norm * _norm(a_dot)
     tau = np.zeros(cross_norm.shape)
     np.divide(-triple, cross_norm**2, out=tau, where=ok & turning)

@@ -139,32 +139,43 @@ class SoftGripper:
                                   computeForwardKinematics=1, physicsClientId=self.client)
         return np.array([s[4] for s in states]).reshape(NUM_FINGERS, -1, 3)
 
+    def _palm_fk_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Finger root rotations (4, 3, 3) and positions (4, 3) in the palm frame, and the bend mask (N,)."""
+        const = self.__dict__.get("_fk_const")
+        if const is None:
+            cfg = self.config
+            az = finger_azimuths_rad()
+            c, s_ = np.cos(az), np.sin(az)
+            zero, one = np.zeros(NUM_FINGERS), np.ones(NUM_FINGERS)
+            rot = np.stack([np.stack([c, -s_, zero], -1), np.stack([s_, c, zero], -1),
+                            np.stack([zero, zero, one], -1)], -2)
+            root_r = cfg.palm_side_m / math.sqrt(2.0)
+            pos = np.stack([root_r * c, root_r * s_, zero], -1)
+            bend = np.array([is_bend_joint(k, cfg) for k in range(cfg.segments_per_finger)])
+            const = self.__dict__["_fk_const"] = (rot, pos, bend)
+        return const
+
     def segment_points_palm(self) -> np.ndarray:
         """Segment joint-frame positions (4, N, 3) in the palm frame, by double-precision kinematics."""
         cfg = self.config
         n = cfg.segments_per_finger
         ids = [int(j) for j in self.segment_links.reshape(-1)]
         q = np.array([s[0] for s in pb.getJointStates(self.body, ids, physicsClientId=self.client)]).reshape(NUM_FINGERS, n)
-        az = finger_azimuths_rad()
-        c, s_ = np.cos(az), np.sin(az)
-        zero, one = np.zeros(NUM_FINGERS), np.ones(NUM_FINGERS)
-        rot = np.stack([np.stack([c, -s_, zero], -1), np.stack([s_, c, zero], -1),
-                        np.stack([zero, zero, one], -1)], -2)  # (4, 3, 3): finger frames in the palm frame
-        root_r = cfg.palm_side_m / math.sqrt(2.0)
-        pos = np.stack([root_r * c, root_r * s_, zero], -1)
+        rot, pos0, bend = self._palm_fk_constants()
+        ca, sa = np.cos(q), np.sin(q)
+        side = ~bend
+        r = np.zeros((NUM_FINGERS, n, 3, 3))
+        # bending joints rotate about -y of the joint frame, side joints about +x
+        r[:, bend, 0, 0], r[:, bend, 0, 2], r[:, bend, 1, 1] = ca[:, bend], -sa[:, bend], 1.0
+        r[:, bend, 2, 0], r[:, bend, 2, 2] = sa[:, bend], ca[:, bend]
+        r[:, side, 0, 0], r[:, side, 1, 1], r[:, side, 1, 2] = 1.0, ca[:, side], -sa[:, side]
+        r[:, side, 2, 1], r[:, side, 2, 2] = sa[:, side], ca[:, side]
         out = np.empty((NUM_FINGERS, n, 3))
-        for k in range(n):  # vectorised over the four fingers
-            if k > 0:
-                pos = pos + rot[:, :, 2] * cfg.segment_length_m
-            out[:, k] = pos
-            ca, sa = np.cos(q[:, k]), np.sin(q[:, k])
-            if is_bend_joint(k, cfg):  # rotation about -y of the joint frame
-                r = np.stack([np.stack([ca, zero, -sa], -1), np.stack([zero, one, zero], -1),
-                              np.stack([sa, zero, ca], -1)], -2)
-            else:  # rotation about +x
-                r = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, ca, -sa], -1),
-                              np.stack([zero, sa, ca], -1)], -2)
-            rot = rot @ r
+        out[:, 0] = pos0
+        step = cfg.segment_length_m
+        for k in range(1, n):  # vectorised over the four fingers; joint k sits one segment along joint k-1's z
+            rot = rot @ r[:, k - 1]
+            out[:, k] = out[:, k - 1] + rot[:, :, 2] * step
         return out
 
     def tip_positions(self) -> np.ndarray:

@@ -197,6 +197,11 @@ class GraspScene:
         self._wrist_target = vals
         self._wrist_dirty = True
 
+    @property
+    def wrist_target(self) -> tuple[float, float, float, float]:
+        """The last wrist command (x m, y m, h m, yaw rad)."""
+        return tuple(float(v) for v in self._wrist_target)
+
     def command_fingers(self, commands) -> None:
         """Set the four finger commands (bending-joint reference, rad)."""
         self.gripper.command(commands)

@@ -54,6 +54,7 @@ class ResidualConfig:
     phi_range_rad: float = 0.3  # ours: ±0.3 rad (±17°) on the best grasp's wrist yaw
     finger_range_rad: float = 0.2  # ours: F = 0.2 ± 0.2, i.e. [0, 0.4] (the command range's upper half)
     base_xy: str = "object_centre"  # "object_centre" (the baseline's) or "grasp" (the best grasp's, as Eq. 8)
+    latch_pose: bool = True  # ours: h and φ keep the last descent step's values once the fingers close
 
     def __post_init__(self) -> None:
         if self.descend_steps < 0 or self.close_steps < 0:
@@ -156,6 +157,7 @@ class PickPlaceTask:
         self.frozen = False
         self.base_h_m = self.config.scene.wrist_height_max_m  # residual mode's base height (set at reset)
         self.base_yaw_rad = 0.0
+        self._latched = (self.base_h_m, 0.0)  # residual mode's (h, φ) kept from the descent
 
     # ------------------------------------------------------------------ action map (Eq. 8)
     def action_to_command(self, action) -> tuple[float, float, np.ndarray]:
@@ -180,11 +182,12 @@ class PickPlaceTask:
         r, sc = self.config.residual, self.config.scene
         g = sc.gripper
         phase = r.phase(self.t)
+        if phase == "descend" or not r.latch_pose:
+            self._latched = (float(np.clip(self.base_h_m + a[0] * r.h_range_m, sc.wrist_height_min_m,
+                                           sc.wrist_height_max_m)), self.base_yaw_rad + float(a[1]) * r.phi_range_rad)
+        h, phi = self._latched
         if phase == "lift":
             h = sc.wrist_height_max_m
-        else:
-            h = float(np.clip(self.base_h_m + a[0] * r.h_range_m, sc.wrist_height_min_m, sc.wrist_height_max_m))
-        phi = self.base_yaw_rad + float(a[1]) * r.phi_range_rad
         if phase == "descend":
             f = np.full(NUM_FINGERS, r.open_command_rad)
         else:
@@ -223,6 +226,7 @@ class PickPlaceTask:
             cfg = self.config.scene
             self.base_h_m = float(np.clip(c[2] + r.finger_reach_m, cfg.wrist_height_min_m, cfg.wrist_height_max_m))
             self.base_yaw_rad = float(yaw)
+            self._latched = (self.base_h_m, self.base_yaw_rad)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
         self.t = 0

@@ -203,3 +203,12 @@ def test_dls_ik_respects_limits_when_target_unreachable() -> None:
     q, err = damped_least_squares_ik(target, np.array(HOME_JOINTS_RAD), np.eye(4), lower, upper)
     assert np.all(np.isfinite(q)) and np.all(q >= lower) and np.all(q <= upper)
     assert err > 0.5
+
+
+def test_wrist_down_matrix_equals_quaternion():
+    from scipy.spatial.transform import Rotation
+
+    from multifinger.arm import wrist_down_matrix, wrist_down_quaternion
+
+    for yaw in (-2.0, 0.0, 0.3, 1.2, 3.1):
+        assert np.allclose(wrist_down_matrix(yaw), Rotation.from_quat(wrist_down_quaternion(yaw)).as_matrix(), atol=1e-12)

@@ -214,3 +214,13 @@ def test_non_finite_input_rejected(bad: float) -> None:
 def test_bad_rtol_rejected(rtol: float) -> None:
     with pytest.raises(ValueError, match="rtol"):
         curvature_torsion(np.zeros((4, 3)), rtol=rtol)
+
+
+def test_private_gradient_and_cross_equal_numpy():
+    from multifinger.geometry import _cross, _gradient
+
+    rng = np.random.default_rng(7)
+    for shape in [(2, 3), (4, 10, 3), (2, 5, 7, 3)]:
+        x, y = rng.normal(size=shape), rng.normal(size=shape)
+        assert np.allclose(_gradient(x), np.gradient(x, axis=-2), rtol=0, atol=1e-15)
+        assert np.allclose(_cross(x, y), np.cross(x, y), rtol=0, atol=1e-15)

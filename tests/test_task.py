@@ -173,14 +173,19 @@ def test_residual_action_map_follows_the_synergy_clock():
         assert h == pytest.approx(min(t.base_h_m + 0.03, 0.20))
         assert phi == pytest.approx(t.base_yaw_rad - 0.3)
         assert np.allclose(f, 0.0)
-        t.t = r.descend_steps  # close: F = 0.2 ± 0.2
-        _, _, f = t.action_to_command(a)
-        assert np.allclose(f, [0.4, 0.0, 0.3, 0.2])
+        t.t = r.descend_steps  # close: F = 0.2 ± 0.2; h and φ latched from the last descent step
+        h, phi, f = t.action_to_command(-a)
+        assert np.allclose(f, [0.0, 0.4, 0.1, 0.2])
+        assert (h, phi) == pytest.approx((min(t.base_h_m + 0.03, 0.20), t.base_yaw_rad - 0.3))
         t.t = r.descend_steps + r.close_steps  # lift: h = top of the range regardless of a0
-        h, _, f = t.action_to_command(a)
-        assert h == pytest.approx(0.20) and np.allclose(f, [0.4, 0.0, 0.3, 0.2])
+        h, phi, f = t.action_to_command(a)
+        assert h == pytest.approx(0.20) and phi == pytest.approx(t.base_yaw_rad - 0.3)
+        assert np.allclose(f, [0.4, 0.0, 0.3, 0.2])
+        t.t = r.descend_steps - 1
         h0, phi0, f0 = t.action_to_command(np.zeros(6))  # a = 0 is the synergy
-        assert (h0, phi0) == pytest.approx((0.20, t.base_yaw_rad)) and np.allclose(f0, 0.2)
+        assert (h0, phi0) == pytest.approx((t.base_h_m, t.base_yaw_rad)) and np.allclose(f0, 0.0)
+        t.t = r.descend_steps
+        assert np.allclose(t.action_to_command(np.zeros(6))[2], 0.2)
         with pytest.raises(ValueError, match="absolute"):
             t.command_to_action(0.15, 0.0, [0.0] * 4)
     finally:
@@ -189,3 +194,15 @@ def test_residual_action_map_follows_the_synergy_clock():
         TaskConfig(action_mode="relative")
     with pytest.raises(ValueError, match="base_xy"):
         ResidualConfig(base_xy="camera")
+
+
+def test_dotted_task_overrides_reach_nested_settings():
+    from agents.evaluation import apply_overrides
+
+    c = apply_overrides(TaskConfig(), {"action_mode": "residual", "residual.latch_pose": False,
+                                       "scene.gripper.command_max_rad": 0.3})
+    assert c.action_mode == "residual" and c.residual.latch_pose is False
+    assert c.scene.gripper.command_max_rad == 0.3 and c.scene.gripper.command_min_rad == -0.4
+    assert TaskConfig().residual.latch_pose is True  # the defaults are untouched
+    with pytest.raises(ValueError, match="unknown setting 'latch' for ResidualConfig"):
+        apply_overrides(TaskConfig(), {"residual.latch": True})
