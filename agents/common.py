@@ -86,12 +86,14 @@ class ObsScale(nn.Module):
         return obs * self.scale
 
 
-def kt_scale_vector(obs_dim: int, kt_scale: float) -> list[float]:
-    """Per-slot factors of S (Eq. 7): 1 for wrist and grasps, ``kt_scale`` for every κ and τ slot."""
-    from multifinger.task import NUM_GRASPS
+def kt_scale_vector(obs_dim: int, kt_scale: float, n_segments: int = 10) -> list[float]:
+    """Per-slot factors of S (Eq. 7): ``kt_scale`` for every κ and τ slot, 1 for the others (wrist, grasps, phase)."""
+    from multifinger.task import NUM_FINGERS, NUM_GRASPS
 
-    n_head = 3 + 4 * NUM_GRASPS
-    return [1.0] * n_head + [float(kt_scale)] * (obs_dim - n_head)
+    n_head, n_kt = 3 + 4 * NUM_GRASPS, 2 * NUM_FINGERS * n_segments
+    if obs_dim < n_head + n_kt:
+        raise ValueError(f"observation of {obs_dim} slots is shorter than S's {n_head + n_kt}")
+    return [1.0] * n_head + [float(kt_scale)] * n_kt + [1.0] * (obs_dim - n_head - n_kt)
 
 
 def actor_body(obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), layer_norm: bool = True,
@@ -134,6 +136,7 @@ class TrainConfig:
     action_duration_s: float = 0.1  # ours (TaskConfig default): the paper does not give the time per step
     reward_scale: float = 1.0  # ours: 1 = the paper's Eq. 9 unscaled (SB2 does not scale rewards)
     action_mode: str = "absolute"  # paper Eq. 8 (TaskConfig.action_mode); "residual" = ours, on the synergy
+    observe_phase: bool = False  # ours (TaskConfig.observe_phase): t / max_steps appended to S
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of episode_steps)
     save_buffer: bool = True  # ours: store the replay buffer in checkpoints (exact resume; ~20 MB)
     num_threads: int = 1  # ours: torch threads (one core per run on the 2-core machine)
@@ -148,7 +151,7 @@ class TrainConfig:
         from multifinger.task import TaskConfig
 
         return TaskConfig(planner=self.planner, max_steps=self.episode_steps, action_duration_s=self.action_duration_s,
-                          action_mode=self.action_mode, **kw)
+                          action_mode=self.action_mode, observe_phase=self.observe_phase, **kw)
 
 
 def task_overrides_from_config(config: dict) -> dict:
@@ -157,7 +160,7 @@ def task_overrides_from_config(config: dict) -> dict:
 
     default = TaskConfig()
     out = {}
-    for name in ("action_duration_s", "action_mode"):
+    for name in ("action_duration_s", "action_mode", "observe_phase"):
         if name in config and config[name] != getattr(default, name):
             out[name] = config[name]
     return out

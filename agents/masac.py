@@ -65,13 +65,16 @@ class MASACConfig(SACConfig):
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"unknown multi-agent algorithm {self.algo!r}; expected one of {list(ALGOS)}")
+        if self.observe_phase:
+            raise ValueError("observe_phase is supported by single-agent SAC only, not by masac/isac (yet)")
 
 
 # ====================================================================== 2. observation slots
 def observation_slots(n_segments: int = 10, full_observation: bool = False) -> dict[str, np.ndarray]:
     """Index into S of each agent's observation, computed by ``SoftGraspParallelEnv._slots`` without a scene."""
     stub = SimpleNamespace(full_observation=bool(full_observation), n_seg=int(n_segments),
-                           driver=SimpleNamespace(task=SimpleNamespace(obs_dim=len(observation_bounds(n_segments)[0]))))
+                           driver=SimpleNamespace(task=SimpleNamespace(obs_dim=len(observation_bounds(n_segments)[0]),
+                                                                       config=SimpleNamespace(observe_phase=False))))
     return {a: SoftGraspParallelEnv._slots(stub, a) for a in AGENTS}
 
 

@@ -53,6 +53,8 @@ def register(sub) -> None:
     t.add_argument("--action-mode", dest="action_mode", choices=["absolute", "residual"], default=None,
                    help="absolute = paper Eq. 8 (default); residual = the action perturbs the baseline synergy "
                         "(ours, multifinger.task.ResidualConfig)")
+    t.add_argument("--observe-phase", dest="observe_phase", action="store_const", const=True, default=None,
+                   help="append the episode phase t / 50 to the observation (ours; useful with --action-mode residual)")
     t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
                    help="multiply Eq. 9 rewards before learning (default 1)")
     t.add_argument("--reward-w2", dest="reward_w2_per_m", type=float, default=None,

@@ -38,10 +38,11 @@ class SoftGraspEnv(gym.Env):
             raise ValueError(f"unknown render_mode {render_mode!r}; expected one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.driver = EpisodeDriver(split, object_ids, mode, task_config, planner)
-        low, high = observation_bounds(self.driver.task.n_segments)
+        phase = self.driver.task.config.observe_phase
+        low, high = observation_bounds(self.driver.task.n_segments, phase)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
-        self.observation_names = observation_names(self.driver.task.n_segments)
+        self.observation_names = observation_names(self.driver.task.n_segments, phase)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode; ``options={"object_id": i}`` chooses the object."""

@@ -52,7 +52,7 @@ class SoftGraspParallelEnv(ParallelEnv):
         self.n_seg = self.driver.task.n_segments
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        self._low, self._high = observation_bounds(self.n_seg)
+        self._low, self._high = observation_bounds(self.n_seg, self.driver.task.config.observe_phase)
         self._obs_spaces = {a: self._make_obs_space(a) for a in AGENTS}
         self._act_spaces = {WRIST: spaces.Box(-1.0, 1.0, (2,), np.float32)}
         self._act_spaces.update({f: spaces.Box(-1.0, 1.0, (1,), np.float32) for f in FINGERS})
@@ -65,6 +65,8 @@ class SoftGraspParallelEnv(ParallelEnv):
         if self.full_observation:
             return np.arange(self.driver.task.obs_dim)
         shared = np.arange(SHARED)
+        if self.driver.task.config.observe_phase:  # the episode phase is shared too (last slot of S)
+            shared = np.append(shared, self.driver.task.obs_dim - 1)
         if agent == WRIST:
             return shared
         i = FINGERS.index(agent)

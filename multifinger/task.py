@@ -92,6 +92,7 @@ class TaskConfig:
     settle_after_release_s: float = 1.5  # ours
     lifted_min_m: float = 0.03  # ours: "picked from its starting position" = at least 3 cm up at some point
     action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F); "residual" (ours): see ResidualConfig
+    observe_phase: bool = False  # ours: append t / max_steps to S (the residual map's base depends on t)
     residual: ResidualConfig = field(default_factory=ResidualConfig)
 
     def __post_init__(self) -> None:
@@ -105,22 +106,23 @@ class TaskConfig:
             raise ValueError(f"planner must be 'ggcnn' or 'geometric', got {self.planner!r}")
 
 
-def observation_names(n_segments: int = 10) -> list[str]:
-    """The name of every slot of the flat observation S (Eq. 7)."""
+def observation_names(n_segments: int = 10, observe_phase: bool = False) -> list[str]:
+    """The name of every slot of the flat observation S (Eq. 7), plus ``episode_phase`` if observed."""
     names = ["wrist_x", "wrist_y", "wrist_yaw"]
     for k in range(NUM_GRASPS):
         names += [f"grasp{k}_x", f"grasp{k}_y", f"grasp{k}_yaw", f"grasp{k}_q"]
     names += [f"kappa_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(n_segments)]
     names += [f"tau_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(n_segments)]
-    return names
+    return names + (["episode_phase"] if observe_phase else [])
 
 
-def observation_bounds(n_segments: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    """Per-slot (low, high) of S: positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200."""
+def observation_bounds(n_segments: int = 10, observe_phase: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per-slot (low, high) of S: positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200, phase [0, 1]."""
     low = [-1.0, -1.0, -math.pi] + [-1.0, -1.0, 0.0, 0.0] * NUM_GRASPS
     high = [1.0, 1.0, math.pi] + [1.0, 1.0, math.pi, 1.0] * NUM_GRASPS
     n = 2 * NUM_FINGERS * n_segments
-    return (np.array(low + [-KT_CLIP] * n, np.float32), np.array(high + [KT_CLIP] * n, np.float32))
+    extra_lo, extra_hi = ([0.0], [1.0]) if observe_phase else ([], [])
+    return (np.array(low + [-KT_CLIP] * n + extra_lo, np.float32), np.array(high + [KT_CLIP] * n + extra_hi, np.float32))
 
 
 def grasp_to_wrist_yaw(closing_axis_yaw_rad: float) -> float:
@@ -149,7 +151,7 @@ class PickPlaceTask:
         self.scene = scene or GraspScene(self.config.scene)
         self.planner = planner if planner is not None else make_planner(self.config.planner)
         self.n_segments = self.config.scene.gripper.segments_per_finger
-        self.obs_dim = 3 + 4 * NUM_GRASPS + 2 * NUM_FINGERS * self.n_segments
+        self.obs_dim = 3 + 4 * NUM_GRASPS + 2 * NUM_FINGERS * self.n_segments + int(self.config.observe_phase)
         self.t = 0
         self.grasps: list = []
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
@@ -264,12 +266,15 @@ class PickPlaceTask:
         """S of Eq. 7 as a float32 vector (layout: :func:`observation_names`)."""
         pos, yaw = self.scene.wrist_pose()
         kappa, tau = self.scene.curvature_torsion()
-        return np.concatenate([
+        parts = [
             np.clip([pos[0], pos[1]], -1.0, 1.0), [yaw],
             self.grasp_array.reshape(-1),
             np.clip(kappa, -KT_CLIP, KT_CLIP).reshape(-1),
             np.clip(tau, -KT_CLIP, KT_CLIP).reshape(-1),
-        ]).astype(np.float32)
+        ]
+        if self.config.observe_phase:
+            parts.append([min(self.t / self.config.max_steps, 1.0)])
+        return np.concatenate(parts).astype(np.float32)
 
     def observation_safe(self) -> np.ndarray:
         """The observation, with non-finite slots zeroed (after a physics divergence)."""

@@ -48,6 +48,10 @@ def train_cmd(args: argparse.Namespace, variant: str, seed: int, out: Path, resu
     cmd = [sys.executable, "-m", "multifinger.cli", "train", "--algo", algo,
            "--share-fingers" if share else "--no-share-fingers", "--seed", str(seed), "--steps", str(args.steps),
            "--planner", args.planner, "--out", str(out), "--no-progress"]
+    for flag, value in (("--action-mode", args.action_mode), ("--kt-scale", args.kt_scale),
+                        ("--reward-w2", args.reward_w2)):
+        if value is not None:
+            cmd += [flag, str(value)]
     return cmd + (["--resume"] if resume else [])
 
 
@@ -72,9 +76,11 @@ def stage_train(args: argparse.Namespace) -> None:
 def eval_spec(args: argparse.Namespace, variant: str, ckpt: Path):
     """The evaluation spec of one final policy (the paper's protocol unless --limit/--repeats)."""
     from agents.evaluation import EvalSpec
+    from agents.learned import checkpoint_task_overrides
 
     return EvalSpec(policy=VARIANTS[variant][0], split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
-                    planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())})
+                    planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())},
+                    task_overrides=checkpoint_task_overrides(ckpt))  # the run's own episode settings
 
 
 def _suffix(args: argparse.Namespace) -> str:
@@ -247,6 +253,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--limit", type=int, default=None, help="first N test objects only (smoke runs)")
+    p.add_argument("--action-mode", choices=["absolute", "residual"], default=None,
+                   help="training action map (default absolute = paper Eq. 8; see multifinger.task.ResidualConfig)")
+    p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
+    p.add_argument("--reward-w2", type=float, default=None, help="w2 of Eq. 9 per metre (training only)")
     p.add_argument("--train-jobs", type=int, default=2)
     p.add_argument("--eval-workers", type=int, default=2)
     p.add_argument("--runs", default=str(ROOT / "runs" / "multiagent"))

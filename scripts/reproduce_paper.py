@@ -121,9 +121,15 @@ def sac_spec(args: argparse.Namespace, ckpt: Path):
     """One SAC seed's evaluation spec; the action duration follows the training run."""
     from agents.evaluation import EvalSpec
 
+    from agents.learned import checkpoint_task_overrides
+
+    overrides = checkpoint_task_overrides(ckpt)  # the run's own episode settings
+    if overrides != _task_overrides(args):
+        raise SystemExit(f"{ckpt} was trained with episode settings {overrides}, but this call asks for "
+                         f"{_task_overrides(args)}; pass the run's --action-mode/--action-duration")
     return EvalSpec(policy="sac", split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
                     planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())},
-                    task_overrides=_task_overrides(args))
+                    task_overrides=overrides)
 
 
 def _eval_dir(args: argparse.Namespace, name: str) -> Path:

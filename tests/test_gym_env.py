@@ -165,3 +165,29 @@ def test_observation_layout_names_every_slot():
     slots = dict(zip(names, obs))
     assert slots["grasp0_q"] >= 0.0
     env.close()
+
+
+def test_observed_phase_is_the_last_slot_and_counts_steps():
+    from envs.soft_grasp import SoftGraspEnv
+    from multifinger.task import TaskConfig
+
+    env = SoftGraspEnv(object_ids=[300], task_config=TaskConfig(planner="geometric", observe_phase=True))
+    try:
+        assert env.observation_space.shape == (104,) and env.observation_names[-1] == "episode_phase"
+        obs, _ = env.reset(seed=0)
+        assert obs[-1] == 0.0
+        for k in range(1, 4):
+            obs, *_ = env.step(np.zeros(6, np.float32))
+            assert obs[-1] == np.float32(k / 50)
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()
+
+
+def test_kt_scale_leaves_the_phase_slot_alone():
+    from agents.common import kt_scale_vector
+
+    v = kt_scale_vector(104, 0.01)
+    assert v[:23] == [1.0] * 23 and v[23:103] == [0.01] * 80 and v[103] == 1.0
+    with pytest.raises(ValueError, match="shorter"):
+        kt_scale_vector(50, 0.01)

@@ -100,3 +100,16 @@ def test_step_after_end_raises():
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
     env.close()
+
+
+def test_observed_phase_is_shared_by_every_agent():
+    env = soft_grasp_v0.parallel_env(task_config=TaskConfig(planner="geometric", observe_phase=True), object_ids=IDS)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert env.state().shape == (104,)
+        assert obs["wrist"].shape == (24,) and obs["finger_2"].shape == (44,)
+        acts = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+        obs, *_ = env.step(acts)
+        assert obs["wrist"][-1] == np.float32(1 / 50) and obs["finger_0"][23] == np.float32(1 / 50)
+    finally:
+        env.close()
