@@ -1,6 +1,5 @@
 import sys
 import types
-from collections import OrderedDict
 
 import pytest
 import torch
