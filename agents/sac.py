@@ -247,18 +247,20 @@ def start_run(cfg: TrainConfig, out_dir: str | Path, resume: bool | str) -> tupl
     return out, ckpt_path
 
 
-def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
+def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None, env_factory=None) -> dict:
     """Train (or resume) SAC into ``out_dir``; returns a summary dict (also written to ``summary.json``).
 
     ``resume=True`` continues from ``out_dir/checkpoint.pt`` (an error if it is missing), a path
     continues from that file; ``resume=False`` refuses a folder that already holds a checkpoint.
+    ``env_factory(cfg, seed, object_ids) -> (torchrl_env, gym_env)`` replaces :func:`make_env` (tests
+    use it to check that the learner solves a task with a known optimum).
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
     out, ckpt_path = start_run(cfg, out_dir, resume)
 
     # ---- build everything (a resume rebuilds the same objects, then overwrites their state)
-    env, raw = make_env(cfg, cfg.seed, object_ids)
+    env, raw = (env_factory or make_env)(cfg, cfg.seed, object_ids)
     actor, qvalue, body = make_actor_critic(cfg, env)
     loss, updater, optim = make_loss(cfg, actor, qvalue, env)
     rb = make_buffer(cfg)
@@ -341,10 +343,11 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
         done = bool(td["next", "done"])
         td = step_mdp(td)
         if done:
-            info = raw.driver.last_info
+            driver = getattr(raw, "driver", None)
+            info = driver.last_info if driver is not None else {}
             lm = np.mean(ep_losses, axis=0) if ep_losses else [math.nan] * 5
             row = {"step": step, "episode": episode, "episode_reward": ep_reward, "episode_length": ep_len,
-                   "success": info.get("success", "") if raw.driver.mode == "test" else "",
+                   "success": info.get("success", "") if driver is not None and driver.mode == "test" else "",
                    "max_lift_m": float(info.get("max_lift_m", math.nan)),
                    "lifted": int(float(info.get("max_lift_m", 0.0)) >= 0.03),
                    "object_id": info.get("object_id", -1),
