@@ -59,6 +59,8 @@ class SACConfig(TrainConfig):
     #                                          φ = best grasp's wrist yaw + a1 · this (a residual on the plan)
     reward_w2_per_m: float | None = None  # ours: w2 of Eq. 9 per metre; None = RewardConfig's (1/m, the unit of
     #                                       d_c is not stated in the paper); 100 would read w2 = 1 per cm
+    actor_init_log_std: float | None = None  # ours: None = PyTorch's default init; a value zero-initialises the
+    #                                          actor's output layer: μ = 0 (the synergy in residual mode), σ = e^value
 
     def to_dict(self) -> dict:
         """A JSON-able copy."""
@@ -125,6 +127,17 @@ def ResidualPhiWrapper(env, half_range_rad: float):  # noqa: N802 - a class fact
 
 
 # ====================================================================== 3. networks
+def init_actor_output(body: torch.nn.Module, act_dim: int, log_std: float) -> None:
+    """Zero the actor's output layer, then set its log σ biases: the initial policy is tanh(N(0, e^(2·log_std)))."""
+    last = [m for m in body.modules() if isinstance(m, torch.nn.Linear)][-1]
+    if last.out_features != 2 * act_dim:
+        raise ValueError(f"the actor's last Linear has {last.out_features} outputs, expected 2·{act_dim}")
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+        last.bias[act_dim:] = float(log_std)
+
+
 def make_actor_critic(cfg: SACConfig, env):
     """A TanhNormal ``ProbabilisticActor`` and one Q ``ValueOperator`` (SACLoss makes the twin)."""
     from tensordict.nn import TensorDictModule
@@ -133,6 +146,8 @@ def make_actor_critic(cfg: SACConfig, env):
     obs_dim = env.observation_spec["observation"].shape[-1]
     act_dim = env.action_spec.shape[-1]
     body = actor_body(obs_dim, act_dim, cfg.hidden, cfg.layer_norm, cfg.kt_scale)
+    if cfg.actor_init_log_std is not None:
+        init_actor_output(body, act_dim, cfg.actor_init_log_std)
     actor = ProbabilisticActor(
         TensorDictModule(body, in_keys=["observation"], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"], spec=env.action_spec, distribution_class=TanhNormal,
@@ -386,7 +401,7 @@ def config_from_args(args) -> SACConfig:
     """A :class:`SACConfig` from the ``multifinger train`` arguments."""
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
-                 "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase"):
+                 "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase", "actor_init_log_std"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v

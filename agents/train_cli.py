@@ -55,6 +55,8 @@ def register(sub) -> None:
                         "(ours, multifinger.task.ResidualConfig)")
     t.add_argument("--observe-phase", dest="observe_phase", action="store_const", const=True, default=None,
                    help="append the episode phase t / 50 to the observation (ours; useful with --action-mode residual)")
+    t.add_argument("--actor-init-log-std", dest="actor_init_log_std", type=float, default=None,
+                   help="sac: zero the actor's output layer so it starts at μ = 0 with σ = e^this (ours; residual RL)")
     t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
                    help="multiply Eq. 9 rewards before learning (default 1)")
     t.add_argument("--reward-w2", dest="reward_w2_per_m", type=float, default=None,

@@ -135,3 +135,17 @@ def test_open_choice_options_round_trip(tmp_path):
     phi = (a[1] + 1) / 2 * (np.pi / 2)
     assert abs(phi - grasp_to_wrist_yaw(1.0)) <= 0.15 + 1e-6
     assert np.allclose(residual_phi(np.zeros(6), obs, 0.15)[1], 2 * grasp_to_wrist_yaw(1.0) / (np.pi / 2) - 1)
+
+
+def test_actor_init_starts_at_zero_mean_with_the_given_sigma():
+    import math
+
+    import torch
+
+    from agents.common import actor_body
+    from agents.sac import init_actor_output
+
+    body = actor_body(103, 6)
+    init_actor_output(body, 6, -1.5)
+    loc, scale = body(torch.randn(32, 103) * 50)
+    assert torch.all(loc == 0) and torch.allclose(scale, torch.full_like(scale, math.exp(-1.5)))
