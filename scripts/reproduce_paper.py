@@ -51,6 +51,10 @@ def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> l
         cmd += ["--action-duration", str(args.action_duration)]
     if args.action_mode is not None:
         cmd += ["--action-mode", args.action_mode]
+    if args.observe_phase:
+        cmd.append("--observe-phase")
+    if args.actor_init_log_std is not None:
+        cmd += ["--actor-init-log-std", str(args.actor_init_log_std)]
     if args.reward_scale is not None:
         cmd += ["--reward-scale", str(args.reward_scale)]
     if args.reward_w2 is not None:
@@ -106,6 +110,8 @@ def _task_overrides(args: argparse.Namespace) -> dict:
     out = {} if args.action_duration is None else {"action_duration_s": args.action_duration}
     if args.action_mode not in (None, "absolute"):
         out["action_mode"] = args.action_mode
+    if args.observe_phase:
+        out["observe_phase"] = True
     return out
 
 
@@ -366,6 +372,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--action-duration", type=float, default=None, help="TaskConfig.action_duration_s (default 0.1)")
     p.add_argument("--action-mode", choices=["absolute", "residual"], default=None,
                    help="absolute = paper Eq. 8 (default); residual = perturb the baseline synergy (ours)")
+    p.add_argument("--observe-phase", action="store_true", help="append t/50 to the observation (ours)")
+    p.add_argument("--actor-init-log-std", type=float, default=None,
+                   help="zero-initialise the actor's output, initial σ = e^this (ours)")
     p.add_argument("--reward-scale", type=float, default=None)
     p.add_argument("--phi-residual", type=float, default=None, help="φ as ± this residual (rad) on the best grasp's yaw")
     p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
