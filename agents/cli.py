@@ -9,18 +9,32 @@ import json
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
 
-    kwargs, overrides = {}, {}
+    kwargs, overrides = _key_values(args.policy_arg, "--policy-arg"), _key_values(args.task_set, "--task-set")
     if args.checkpoint:
         from agents.learned import checkpoint_task_overrides
 
         kwargs["checkpoint"] = args.checkpoint
-        overrides = checkpoint_task_overrides(args.checkpoint)  # the run's own episode settings
+        overrides = {**checkpoint_task_overrides(args.checkpoint), **overrides}  # the run's own episode settings
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
                     base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
     if overrides:
         print(f"episode settings from the checkpoint's training run: {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
+
+
+def _key_values(items: list[str] | None, flag: str) -> dict:
+    """``["k=v", ...]`` → ``{k: v}``; values are read as JSON when they parse (numbers, booleans), else as text."""
+    out = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"multifinger evaluate: {flag} expects KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key] = raw
+    return out
 
 
 def _print_summary(summary: dict) -> None:
@@ -53,6 +67,10 @@ def register(sub) -> None:
     e.add_argument("--seed", type=int, default=0, help="base seed of the repetitions")
     e.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
     e.add_argument("--checkpoint", default=None, help="checkpoint of a learned policy")
+    e.add_argument("--policy-arg", action="append", metavar="KEY=VALUE",
+                   help="keyword argument of the policy, e.g. close_command_rad=0.4 for the baseline (repeatable)")
+    e.add_argument("--task-set", action="append", metavar="KEY=VALUE",
+                   help="episode setting, dotted for nested ones, e.g. residual.latch_pose=false (repeatable)")
     e.add_argument("--out", required=True, help="output folder (resumes a matching evaluation)")
     e.set_defaults(func=_evaluate)
 

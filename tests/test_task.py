@@ -206,3 +206,12 @@ def test_dotted_task_overrides_reach_nested_settings():
     assert TaskConfig().residual.latch_pose is True  # the defaults are untouched
     with pytest.raises(ValueError, match="unknown setting 'latch' for ResidualConfig"):
         apply_overrides(TaskConfig(), {"residual.latch": True})
+
+
+def test_evaluate_cli_key_values():
+    from agents.cli import _key_values
+
+    assert _key_values(["close_command_rad=0.4", "residual.latch_pose=false", "name=abc"], "--x") == {
+        "close_command_rad": 0.4, "residual.latch_pose": False, "name": "abc"}
+    with pytest.raises(SystemExit, match="KEY=VALUE"):
+        _key_values(["novalue"], "--policy-arg")
