@@ -23,5 +23,6 @@ def test_bench_scene_short_run_reports_consistent_figures():
     assert scene_module.pb is pb  # the timing proxy is removed again
     for k in ("raw_steps_per_s", "scene_steps_per_s", "real_time_factor", "machine", "own_time_pct", "active_own_time_pct"):
         assert k in r
-    assert r["real_time_factor"] == round(r["scene_steps_per_s"] * r["time_step_s"], 2)
+    # simulated seconds per wall second = steps per second × step (both rounded in the report)
+    assert abs(r["real_time_factor"] - r["scene_steps_per_s"] * r["time_step_s"]) <= 0.006
     assert 0.0 <= r["own_time_pct"] < 1000.0 and 0.0 <= r["active_own_time_pct"] < 1000.0
