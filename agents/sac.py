@@ -401,7 +401,8 @@ def config_from_args(args) -> SACConfig:
     """A :class:`SACConfig` from the ``multifinger train`` arguments."""
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
-                 "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase", "actor_init_log_std"):
+                 "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase", "actor_init_log_std",
+                 "target_entropy"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v

@@ -57,6 +57,8 @@ def register(sub) -> None:
                    help="append the episode phase t / 50 to the observation (ours; useful with --action-mode residual)")
     t.add_argument("--actor-init-log-std", dest="actor_init_log_std", type=float, default=None,
                    help="sac: zero the actor's output layer so it starts at μ = 0 with σ = e^this (ours; residual RL)")
+    t.add_argument("--target-entropy", dest="target_entropy", type=float, default=None,
+                   help="sac: SAC's target entropy (default −dim A = −6, SB2's 'auto')")
     t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
                    help="multiply Eq. 9 rewards before learning (default 1)")
     t.add_argument("--reward-w2", dest="reward_w2_per_m", type=float, default=None,
