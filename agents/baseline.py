@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.policy import Policy, register_policy
-from multifinger.task import PickPlaceTask, grasp_to_wrist_yaw
+from multifinger.task import PickPlaceTask, grasp_to_wrist_yaw, synergy_height_m
 
 
 class BaselineSynergy(Policy):
@@ -32,7 +32,7 @@ class BaselineSynergy(Policy):
         sc, cfg = task.scene, task.config.scene
         centre = sc.object_state().centre_m
         yaw = grasp_to_wrist_yaw(task.grasps[0].yaw_rad) if task.grasps else 0.0
-        h = float(np.clip(centre[2] + self.finger_reach_m, cfg.wrist_height_min_m, cfg.wrist_height_max_m))
+        h = synergy_height_m(centre[2], self.finger_reach_m, cfg)
         task.wrist_xy = (float(centre[0]), float(centre[1]))
         sc.move_wrist(centre[0], centre[1], cfg.wrist_height_max_m, yaw)
         sc.move_wrist(centre[0], centre[1], h, yaw)

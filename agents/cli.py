@@ -18,7 +18,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
                     base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
     if overrides:
-        print(f"episode settings from the checkpoint's training run: {overrides}")
+        print(f"episode settings (the checkpoint's training run, then --task-set): {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
 

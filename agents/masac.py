@@ -101,10 +101,7 @@ def make_env(cfg: MASACConfig, seed: int, object_ids=None):
     from torchrl.envs import InitTracker, TransformedEnv
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-    from multifinger.reward import RewardConfig
-
-    reward = RewardConfig() if cfg.reward_w2_per_m is None else RewardConfig(w2=cfg.reward_w2_per_m)
-    task = cfg.task_config(reward=reward)
+    task = cfg.task_config()
     raw = SoftGraspParallelEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task,
                                full_observation=cfg.full_observation)
     with warnings.catch_warnings():  # "tested with PettingZoo 1.24.3": ours is 1.27, the API we use is unchanged

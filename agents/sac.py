@@ -62,6 +62,14 @@ class SACConfig(TrainConfig):
     actor_init_log_std: float | None = None  # ours: None = PyTorch's default init; a value zero-initialises the
     #                                          actor's output layer: μ = 0 (the synergy in residual mode), σ = e^value
 
+    def task_config(self, **kw):
+        """The training episodes' TaskConfig, with Eq. 9's w2 from ``reward_w2_per_m`` when it is set."""
+        from multifinger.reward import RewardConfig
+
+        if self.reward_w2_per_m is not None:
+            kw.setdefault("reward", RewardConfig(w2=self.reward_w2_per_m))
+        return super().task_config(**kw)
+
     def to_dict(self) -> dict:
         """A JSON-able copy."""
         d = dataclasses.asdict(self)
@@ -81,10 +89,8 @@ def make_env(cfg: SACConfig, seed: int, object_ids=None):
     from torchrl.envs import GymWrapper, InitTracker, TransformedEnv
 
     from envs.soft_grasp import SoftGraspEnv
-    from multifinger.reward import RewardConfig
 
-    reward = RewardConfig() if cfg.reward_w2_per_m is None else RewardConfig(w2=cfg.reward_w2_per_m)
-    task = cfg.task_config(reward=reward)
+    task = cfg.task_config()
     raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task)
     inner = raw if cfg.phi_half_range_rad is None else ResidualPhiWrapper(raw, cfg.phi_half_range_rad)
     env = TransformedEnv(GymWrapper(inner, device="cpu"), InitTracker())

@@ -125,6 +125,11 @@ def observation_bounds(n_segments: int = 10, observe_phase: bool = False) -> tup
     return (np.array(low + [-KT_CLIP] * n + extra_lo, np.float32), np.array(high + [KT_CLIP] * n + extra_hi, np.float32))
 
 
+def synergy_height_m(centre_z_m: float, finger_reach_m: float, scene: SceneConfig) -> float:
+    """The baseline synergy's palm height: ``finger_reach_m`` above the object's centre, clipped to Eq. 8's range."""
+    return float(np.clip(centre_z_m + finger_reach_m, scene.wrist_height_min_m, scene.wrist_height_max_m))
+
+
 def grasp_to_wrist_yaw(closing_axis_yaw_rad: float) -> float:
     """Gripper yaw in [0, π/2) putting fingers 0 and 2 on the grasp's closing axis (square symmetry)."""
     return float(np.mod(closing_axis_yaw_rad - math.pi / 4, math.pi / 2))
@@ -225,8 +230,7 @@ class PickPlaceTask:
             r, c = self.config.residual, sc.object_state().centre_m
             if r.base_xy == "object_centre":
                 gx, gy = float(c[0]), float(c[1])
-            cfg = self.config.scene
-            self.base_h_m = float(np.clip(c[2] + r.finger_reach_m, cfg.wrist_height_min_m, cfg.wrist_height_max_m))
+            self.base_h_m = synergy_height_m(c[2], r.finger_reach_m, self.config.scene)
             self.base_yaw_rad = float(yaw)
             self._latched = (self.base_h_m, self.base_yaw_rad)
         self.wrist_xy = (float(gx), float(gy))

@@ -118,7 +118,7 @@ def _transposed_conv_relu_heads(x, t: nn.ConvTranspose2d, heads, compute_dtype: 
     that dtype (oneDNN accumulates in float32; on CPUs with AMX/AVX512-BF16 this is several times
     faster); the tap sums and the outputs are float32.  ``weights``: a cached :func:`_phase_weights`.
     """
-    cin, cout, k, _ = t.weight.shape
+    cout, k = t.weight.shape[1], t.weight.shape[2]
     s, p, op = t.stride[0], t.padding[0], t.output_padding[0]
     n = k // s
     dt = compute_dtype or x.dtype
