@@ -9,7 +9,7 @@ import json
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
 
-    kwargs, overrides = _key_values(args.policy_arg, "--policy-arg"), _key_values(args.task_set, "--task-set")
+    kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.task_set, "--task-set")
     if args.checkpoint:
         from agents.learned import checkpoint_task_overrides
 
@@ -23,13 +23,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     _print_summary(summary)
 
 
-def _key_values(items: list[str] | None, flag: str) -> dict:
+def parse_key_values(items: list[str] | None, flag: str) -> dict:
     """``["k=v", ...]`` → ``{k: v}``; values are read as JSON when they parse (numbers, booleans), else as text."""
     out = {}
     for item in items or []:
         key, sep, raw = item.partition("=")
         if not sep or not key:
-            raise SystemExit(f"multifinger evaluate: {flag} expects KEY=VALUE, got {item!r}")
+            raise SystemExit(f"multifinger: {flag} expects KEY=VALUE, got {item!r}")
         try:
             out[key] = json.loads(raw)
         except json.JSONDecodeError:

@@ -19,7 +19,7 @@ import math
 import os
 import random
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -137,10 +137,25 @@ class TrainConfig:
     reward_scale: float = 1.0  # ours: 1 = the paper's Eq. 9 unscaled (SB2 does not scale rewards)
     action_mode: str = "absolute"  # paper Eq. 8 (TaskConfig.action_mode); "residual" = ours, on the synergy
     observe_phase: bool = False  # ours (TaskConfig.observe_phase): t / max_steps appended to S
+    train_mode: str = "train"  # paper: plain 50-step episodes; "place" (ours): the same 50 steps, then the scripted
+    #                            carry and release, so training experiences the carry; "test": the test episodes
+    #                            (freeze rule: a lift ends the episode early and forfeits Eq. 9's remaining rewards)
+    success_bonus: float = 0.0  # ours (TaskConfig.success_bonus): reward for a successful place; train_mode place/test
+    task_overrides: dict = field(default_factory=dict)  # further TaskConfig settings, dotted keys for nested ones
+    #   ({"scene.gripper.command_min_rad": 0.0}); they travel with the checkpoint into its evaluations
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of episode_steps)
     save_buffer: bool = True  # ours: store the replay buffer in checkpoints (exact resume; ~20 MB)
     num_threads: int = 1  # ours: torch threads (one core per run on the 2-core machine)
     progress: bool = True  # ours: tqdm bar with the live episode reward
+
+    def __post_init__(self) -> None:
+        if self.train_mode not in ("train", "place", "test"):
+            raise ValueError(f"train_mode must be 'train', 'place' or 'test', got {self.train_mode!r}")
+        if self.success_bonus and self.train_mode == "train":
+            raise ValueError(f"success_bonus={self.success_bonus} needs train_mode 'place' or 'test' (only those "
+                             "episodes run the scripted place that decides success)")
+        if self.task_overrides:
+            self.task_config()  # unknown or invalid settings fail here, not in the middle of a run
 
     def to_dict(self) -> dict:
         """A JSON-able copy."""
@@ -150,8 +165,12 @@ class TrainConfig:
         """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields)."""
         from multifinger.task import TaskConfig
 
-        return TaskConfig(planner=self.planner, max_steps=self.episode_steps, action_duration_s=self.action_duration_s,
-                          action_mode=self.action_mode, observe_phase=self.observe_phase, **kw)
+        from agents.evaluation import apply_overrides
+
+        base = TaskConfig(planner=self.planner, max_steps=self.episode_steps, action_duration_s=self.action_duration_s,
+                          action_mode=self.action_mode, observe_phase=self.observe_phase,
+                          success_bonus=self.success_bonus, **kw)
+        return apply_overrides(base, self.task_overrides) if self.task_overrides else base
 
 
 def task_overrides_from_config(config: dict) -> dict:
@@ -163,6 +182,7 @@ def task_overrides_from_config(config: dict) -> dict:
     for name in ("action_duration_s", "action_mode", "observe_phase"):
         if name in config and config[name] != getattr(default, name):
             out[name] = config[name]
+    out.update(config.get("task_overrides") or {})
     return out
 
 

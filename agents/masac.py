@@ -63,6 +63,7 @@ class MASACConfig(SACConfig):
     full_observation: bool = False  # ours: every agent observes the whole S (soft_grasp_v0 option)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.algo not in ALGOS:
             raise ValueError(f"unknown multi-agent algorithm {self.algo!r}; expected one of {list(ALGOS)}")
         if self.observe_phase:
@@ -97,12 +98,12 @@ def _strip_infos(env):
 
 
 def make_env(cfg: MASACConfig, seed: int, object_ids=None):
-    """The training env: SoftGraspParallelEnv (train mode) → empty infos → ``PettingZooWrapper`` → ``InitTracker``."""
+    """The training env: SoftGraspParallelEnv (``cfg.train_mode``) → empty infos → ``PettingZooWrapper`` → ``InitTracker``."""
     from torchrl.envs import InitTracker, TransformedEnv
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
     task = cfg.task_config()
-    raw = SoftGraspParallelEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task,
+    raw = SoftGraspParallelEnv(split=cfg.split, object_ids=object_ids, mode=cfg.train_mode, task_config=task,
                                full_observation=cfg.full_observation)
     with warnings.catch_warnings():  # "tested with PettingZoo 1.24.3": ours is 1.27, the API we use is unchanged
         warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
@@ -366,7 +367,7 @@ def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, obj
             per = {g: dict(zip(stat_names, m[i * len(stat_names):(i + 1) * len(stat_names)]))
                    for i, g in enumerate(GROUPS)}
             row = {"step": step, "episode": episode, "episode_reward": ep_reward, "episode_length": ep_len,
-                   "success": info.get("success", "") if raw.driver.mode == "test" else "",
+                   "success": info.get("success", "") if raw.driver.mode != "train" else "",
                    "max_lift_m": float(info.get("max_lift_m", math.nan)),
                    "lifted": int(float(info.get("max_lift_m", 0.0)) >= 0.03),
                    "object_id": info.get("object_id", -1),

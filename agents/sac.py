@@ -85,13 +85,13 @@ _META_DEFAULTS = {"kt_scale": 1.0, "phi_half_range_rad": None}  # meta entries n
 
 # ====================================================================== 2. environment
 def make_env(cfg: SACConfig, seed: int, object_ids=None):
-    """The training env: SoftGraspEnv (train mode) → TorchRL ``GymWrapper`` → ``InitTracker``."""
+    """The training env: SoftGraspEnv (``cfg.train_mode``) → TorchRL ``GymWrapper`` → ``InitTracker``."""
     from torchrl.envs import GymWrapper, InitTracker, TransformedEnv
 
     from envs.soft_grasp import SoftGraspEnv
 
     task = cfg.task_config()
-    raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode="train", task_config=task)
+    raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode=cfg.train_mode, task_config=task)
     inner = raw if cfg.phi_half_range_rad is None else ResidualPhiWrapper(raw, cfg.phi_half_range_rad)
     env = TransformedEnv(GymWrapper(inner, device="cpu"), InitTracker())
     env.set_seed(seed)
@@ -368,7 +368,7 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
             info = driver.last_info if driver is not None else {}
             lm = np.mean(ep_losses, axis=0) if ep_losses else [math.nan] * 5
             row = {"step": step, "episode": episode, "episode_reward": ep_reward, "episode_length": ep_len,
-                   "success": info.get("success", "") if driver is not None and driver.mode == "test" else "",
+                   "success": info.get("success", "") if driver is not None and driver.mode != "train" else "",
                    "max_lift_m": float(info.get("max_lift_m", math.nan)),
                    "lifted": int(float(info.get("max_lift_m", 0.0)) >= 0.03),
                    "object_id": info.get("object_id", -1),
@@ -408,10 +408,14 @@ def config_from_args(args) -> SACConfig:
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
                  "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase", "actor_init_log_std",
-                 "target_entropy"):
+                 "target_entropy", "train_mode", "success_bonus"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
+    if getattr(args, "task_set", None):
+        from agents.cli import parse_key_values
+
+        kw["task_overrides"] = parse_key_values(args.task_set, "--task-set")
     if getattr(args, "no_save_buffer", False):
         kw["save_buffer"] = False
     if getattr(args, "no_progress", False):

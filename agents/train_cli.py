@@ -55,6 +55,11 @@ def register(sub) -> None:
                         "(ours, multifinger.task.ResidualConfig)")
     t.add_argument("--observe-phase", dest="observe_phase", action="store_const", const=True, default=None,
                    help="append the episode phase t / 50 to the observation (ours; useful with --action-mode residual)")
+    t.add_argument("--train-mode", dest="train_mode", choices=["train", "place", "test"], default=None,
+                   help="train = the paper's plain 50-step episodes (default); place = the same, then the scripted "
+                        "carry and release (ours); test = the test episodes with the freeze rule (ours)")
+    t.add_argument("--success-bonus", dest="success_bonus", type=float, default=None,
+                   help="reward added when the scripted place succeeds (ours; needs --train-mode place|test; default 0)")
     t.add_argument("--actor-init-log-std", dest="actor_init_log_std", type=float, default=None,
                    help="sac: zero the actor's output layer so it starts at μ = 0 with σ = e^this (ours; residual RL)")
     t.add_argument("--target-entropy", dest="target_entropy", type=float, default=None,
@@ -67,6 +72,9 @@ def register(sub) -> None:
                    help="factor on κ, τ before the networks (default 1 = 1/m; 0.01 = 1/cm)")
     t.add_argument("--phi-residual", dest="phi_half_range_rad", type=float, default=None,
                    help="make φ a residual of ± this many rad around the best grasp's wrist yaw (default: Eq. 8's absolute φ)")
+    t.add_argument("--task-set", dest="task_set", action="append", metavar="KEY=VALUE",
+                   help="any other episode setting of multifinger.task.TaskConfig, dotted for nested ones, e.g. "
+                        "scene.gripper.command_min_rad=0 (repeatable; evaluations of the run use it too)")
     t.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None,
                    help="env steps between checkpoints (default 1000)")
     t.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")

@@ -17,7 +17,7 @@ from multifinger.objects import get_entry, load_split
 from multifinger.scene import PhysicsDivergenceError
 from multifinger.task import PickPlaceTask, TaskConfig
 
-MODES = ("train", "test")
+MODES = ("train", "test", "place")  # "place" (ours): train-mode episodes that end with the scripted place
 
 
 class EpisodeDriver:
@@ -55,7 +55,9 @@ class EpisodeDriver:
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """One joint action; in test mode a frozen episode runs the scripted place and terminates."""
+        """One joint action; a test-mode episode that freezes (a place-mode one after its last step) runs the
+        scripted place and terminates; that step's reward is Eq. 9 plus ``TaskConfig.success_bonus`` on success.
+        """
         if self.done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         try:
@@ -69,10 +71,11 @@ class EpisodeDriver:
             self.last_info = info
             return self.task.observation_safe(), 0.0, True, False, info
         info = self._info(info)
-        if self.mode == "test" and self.task.should_freeze():
+        if (self.mode == "test" and self.task.should_freeze()) or (self.mode == "place" and truncated):
             success, reason = self.task.place()
             obs = self.task.observation()
             info.update(success=success, reason=reason, lift_height_m=self.task.scene.lift_height_m())
+            reward += self.task.config.success_bonus * float(success)  # 0 unless TaskConfig.success_bonus is set
             terminated, truncated = True, False
         self.done = terminated or truncated
         self.last_info = info

@@ -11,7 +11,8 @@ outside [-1, 1] are clipped; NaN/inf or a wrong shape raise ``ValueError``.
 
 Episodes: 50 steps of 0.1 s (``truncated``) in ``mode="train"``; in ``mode="test"`` the paper's
 freeze rule ends the agent's part (object 5 cm up or 50 steps), the scripted place runs and the
-episode ``terminated`` with ``info["success"]``.  ``reset(seed=s)`` reproduces an episode bit for
+episode ``terminated`` with ``info["success"]``; ``mode="place"`` (ours, for training) runs the 50 plain
+steps of train mode and then the scripted place, ``terminated`` with ``info["success"]``.  ``reset(seed=s)`` reproduces an episode bit for
 bit; ``options={"object_id": i}`` picks the object.
 """
 

@@ -94,8 +94,12 @@ class TaskConfig:
     action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F); "residual" (ours): see ResidualConfig
     observe_phase: bool = False  # ours: append t / max_steps to S (the residual map's base depends on t)
     residual: ResidualConfig = field(default_factory=ResidualConfig)
+    success_bonus: float = 0.0  # ours (0 = the paper's Eq. 9 only): reward added on the last step of a test- or
+    #                             place-mode episode whose scripted place succeeds (training on the test protocol, docs/sac.md)
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.success_bonus) and self.success_bonus >= 0):
+            raise ValueError(f"success_bonus must be finite and >= 0, got {self.success_bonus}")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {self.action_mode!r}")
         if self.max_steps < 1:

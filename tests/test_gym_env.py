@@ -141,6 +141,38 @@ def test_test_mode_terminates_with_success_flag():
     env.close()
 
 
+@pytest.mark.parametrize("placed", [True, False])
+def test_success_bonus_is_added_once_and_only_on_success(placed, monkeypatch):
+    # one-step test-mode episodes, identical except for the bonus; the place outcome is forced
+    rewards = {}
+    for bonus in (0.0, 5.0):
+        env = make(mode="test", task_config=TaskConfig(planner="geometric", max_steps=1, success_bonus=bonus))
+        monkeypatch.setattr(env.driver.task, "place", lambda: (placed, "success" if placed else "not_lifted"))
+        env.reset(seed=3)
+        _, r, term, _, info = env.step(np.zeros(6, np.float32))
+        assert term and info["success"] is placed
+        rewards[bonus] = r
+        env.close()
+    assert rewards[5.0] - rewards[0.0] == pytest.approx(5.0 if placed else 0.0, abs=1e-9)
+
+
+def test_place_mode_runs_fifty_steps_then_places(monkeypatch):
+    env = make(mode="place", task_config=TaskConfig(planner="geometric", max_steps=3, success_bonus=1.0))
+    calls = []
+    monkeypatch.setattr(env.driver.task, "place", lambda: calls.append(env.driver.task.t) or (False, "not_lifted"))
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(6, np.float32))[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (True, False)] and calls == [3]  # placed once, after the last step
+    env.close()
+
+
+def test_success_bonus_rejects_bad_values():
+    with pytest.raises(ValueError, match="success_bonus"):
+        TaskConfig(success_bonus=-1.0)
+    with pytest.raises(ValueError, match="success_bonus"):
+        TaskConfig(success_bonus=float("nan"))
+
+
 def test_train_mode_truncates_after_50_steps():
     env = make()
     env.reset(seed=0)

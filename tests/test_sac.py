@@ -149,3 +149,38 @@ def test_actor_init_starts_at_zero_mean_with_the_given_sigma():
     init_actor_output(body, 6, -1.5)
     loc, scale = body(torch.randn(32, 103) * 50)
     assert torch.all(loc == 0) and torch.allclose(scale, torch.full_like(scale, math.exp(-1.5)))
+
+
+def test_place_mode_training_logs_every_episode_outcome(tmp_path):
+    cfg = dataclasses.replace(CFG, total_steps=150, train_mode="place", success_bonus=2.0, action_mode="residual",
+                              checkpoint_every=50)
+    train(cfg, tmp_path, object_ids=IDS)
+    rows = _read_csv(tmp_path / "train.csv")
+    assert rows and all(r["success"] in ("True", "False") for r in rows)
+    assert [int(r["episode_length"]) for r in rows] == [50, 50, 50]  # place mode: never cut short by a lift
+
+
+def test_success_bonus_needs_test_mode_training():
+    with pytest.raises(ValueError, match="train_mode"):
+        SACConfig(success_bonus=1.0)
+    with pytest.raises(ValueError, match="train_mode"):
+        SACConfig(train_mode="eval")
+    assert SACConfig(train_mode="place", success_bonus=1.0).task_config().success_bonus == 1.0
+
+
+def test_task_overrides_reach_the_training_env_and_the_evaluator():
+    from agents.common import task_overrides_from_config
+
+    ov = {"scene.gripper.command_min_rad": -0.2, "scene.gripper.command_max_rad": 0.2}
+    cfg = SACConfig(task_overrides=ov)
+    task = cfg.task_config()
+    assert (task.scene.gripper.command_min_rad, task.scene.gripper.command_max_rad) == (-0.2, 0.2)
+    assert task_overrides_from_config(cfg.to_dict()) == ov
+    from multifinger.task import PickPlaceTask
+
+    t = PickPlaceTask.__new__(PickPlaceTask)  # the action map needs only the config
+    t.config = task
+    _, _, f = t.action_to_command(np.array([0, 0, -1, -0.5, 0.5, 1.0]))
+    assert np.allclose(f, [-0.2, -0.1, 0.1, 0.2])  # f = −0.2 + (a + 1)/2 · 0.4, by hand
+    with pytest.raises(ValueError, match="unknown setting"):
+        SACConfig(task_overrides={"scene.gripper.no_such_field": 1})
