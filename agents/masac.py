@@ -68,6 +68,8 @@ class MASACConfig(SACConfig):
             raise ValueError(f"unknown multi-agent algorithm {self.algo!r}; expected one of {list(ALGOS)}")
         if self.observe_phase:
             raise ValueError("observe_phase is supported by single-agent SAC only, not by masac/isac (yet)")
+        if self.actor_warmup_steps:
+            raise ValueError("actor_warmup_steps is supported by single-agent SAC only, not by masac/isac (yet)")
 
 
 # ====================================================================== 2. observation slots

@@ -61,6 +61,9 @@ class SACConfig(TrainConfig):
     #                                       d_c is not stated in the paper); 100 would read w2 = 1 per cm
     actor_init_log_std: float | None = None  # ours: None = PyTorch's default init; a value zero-initialises the
     #                                          actor's output layer: μ = 0 (the synergy in residual mode), σ = e^value
+    actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
+    #                              first update on); 0 = SB2's behaviour. With residual actions the actor then starts
+    #                              following a critic that has seen the synergy's neighbourhood, not a random one
 
     def task_config(self, **kw):
         """The training episodes' TaskConfig, with Eq. 9's w2 from ``reward_w2_per_m`` when it is set."""
@@ -346,7 +349,9 @@ def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, objec
             for g in range(cfg.gradient_steps):
                 batch = rb.sample()
                 ltd = loss(batch)
-                total = ltd["loss_actor"] + ltd["loss_qvalue"] + ltd["loss_alpha"]  # independent graphs
+                total = ltd["loss_qvalue"]  # the three losses have independent graphs
+                if step >= cfg.actor_warmup_steps:
+                    total = total + ltd["loss_actor"] + ltd["loss_alpha"]
                 for o in optim.values():
                     o.zero_grad(set_to_none=True)
                 total.backward()
@@ -408,7 +413,7 @@ def config_from_args(args) -> SACConfig:
     kw = {"seed": args.seed, "planner": args.planner}
     for name in ("total_steps", "action_duration_s", "reward_scale", "checkpoint_every", "reward_w2_per_m",
                  "kt_scale", "phi_half_range_rad", "action_mode", "observe_phase", "actor_init_log_std",
-                 "target_entropy", "train_mode", "success_bonus"):
+                 "target_entropy", "train_mode", "success_bonus", "actor_warmup_steps"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v

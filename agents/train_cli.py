@@ -62,6 +62,8 @@ def register(sub) -> None:
                    help="reward added when the scripted place succeeds (ours; needs --train-mode place|test; default 0)")
     t.add_argument("--actor-init-log-std", dest="actor_init_log_std", type=float, default=None,
                    help="sac: zero the actor's output layer so it starts at μ = 0 with σ = e^this (ours; residual RL)")
+    t.add_argument("--actor-warmup-steps", dest="actor_warmup_steps", type=int, default=None,
+                   help="sac: env steps before the actor and α start learning (critics learn from the start; default 0)")
     t.add_argument("--target-entropy", dest="target_entropy", type=float, default=None,
                    help="sac: SAC's target entropy (default −dim A = −6, SB2's 'auto')")
     t.add_argument("--reward-scale", dest="reward_scale", type=float, default=None,
