@@ -272,7 +272,13 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         bar.close()
     wall = time.perf_counter() - t0
     records = [r for r in _read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
-    summary = summarise(records, spec, wall_s=wall, workers=workers)
+    before = 0.0  # a resumed evaluation adds the wall-clock of earlier runs that finished a summary
+    if (out / "summary.json").exists():
+        old_summary = json.loads((out / "summary.json").read_text())
+        if old_summary.get("spec_key") == spec.key():
+            before = float(old_summary.get("wall_s") or 0.0)
+    summary = summarise(records, spec, wall_s=before + wall, workers=workers)
+    summary["wall_s_this_run"] = round(wall, 1)
     summary["episodes_per_min_this_run"] = round(60.0 * len(todo) / wall, 2) if todo and wall > 0 else None
     atomic_write_json(out / "summary.json", summary)
     return summary

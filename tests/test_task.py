@@ -143,6 +143,9 @@ def test_evaluate_end_to_end_and_refuses_mixing(tmp_path):
     again = evaluate(spec, tmp_path, progress=False)  # resume: nothing re-run
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 2
     assert again["mean_success"] == s["mean_success"]
+    # the wall-clock of a resumed evaluation is the earlier run's plus this one's, not this one's alone
+    assert again["wall_s"] == pytest.approx(s["wall_s"] + again["wall_s_this_run"], abs=0.11)
+    assert again["wall_s"] >= s["wall_s"] > 0
     with pytest.raises(ValueError, match="different evaluation"):
         evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path, progress=False)
 
@@ -209,9 +212,9 @@ def test_dotted_task_overrides_reach_nested_settings():
 
 
 def test_evaluate_cli_key_values():
-    from agents.cli import _key_values
+    from agents.cli import parse_key_values
 
-    assert _key_values(["close_command_rad=0.4", "residual.latch_pose=false", "name=abc"], "--x") == {
+    assert parse_key_values(["close_command_rad=0.4", "residual.latch_pose=false", "name=abc"], "--x") == {
         "close_command_rad": 0.4, "residual.latch_pose": False, "name": "abc"}
     with pytest.raises(SystemExit, match="KEY=VALUE"):
-        _key_values(["novalue"], "--policy-arg")
+        parse_key_values(["novalue"], "--policy-arg")
