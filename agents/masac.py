@@ -418,7 +418,10 @@ def config_from_args(args) -> MASACConfig:
 
 def main_from_args(args) -> None:
     """Entry point of ``multifinger train --algo masac|isac``."""
-    cfg = config_from_args(args)
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:  # a bad flag combination or setting: one line naming it
+        raise SystemExit(f"multifinger train: {exc}") from None
     summary = train(cfg, args.out, resume=bool(args.resume))
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}))
 

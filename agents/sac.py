@@ -430,7 +430,10 @@ def config_from_args(args) -> SACConfig:
 
 def main_from_args(args) -> None:
     """Entry point of ``multifinger train --algo sac``."""
-    cfg = config_from_args(args)
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:  # a bad flag combination or setting: one line naming it
+        raise SystemExit(f"multifinger train: {exc}") from None
     try:
         summary = train(cfg, args.out, resume=bool(args.resume))
     except CheckpointError as exc:  # a clear one-line message instead of a traceback

@@ -197,3 +197,17 @@ def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
     pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
     a = pol.act(np.random.default_rng(1).normal(size=103).astype(np.float32) * 10, np.random.default_rng(0))
     assert np.all(a == 0)  # the zero-initialised output layer is untouched: still μ = 0 everywhere
+
+
+def test_train_cli_rejects_bad_settings_in_one_line(tmp_path):
+    import argparse
+
+    from agents.sac import main_from_args
+
+    args = argparse.Namespace(seed=0, planner="geometric", success_bonus=5.0, out=str(tmp_path), resume=False)
+    with pytest.raises(SystemExit, match="needs train_mode"):
+        main_from_args(args)
+    args = argparse.Namespace(seed=0, planner="geometric", task_set=["residual.nope=1"], out=str(tmp_path), resume=False)
+    with pytest.raises(SystemExit, match="unknown setting 'nope'"):
+        main_from_args(args)
+    assert not any(tmp_path.iterdir())  # nothing written
