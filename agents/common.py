@@ -155,6 +155,12 @@ class TrainConfig:
             raise ValueError(f"success_bonus={self.success_bonus} needs train_mode 'place' or 'test' (only those "
                              "episodes run the scripted place that decides success)")
         if self.task_overrides:
+            owned = {"max_steps", "action_duration_s", "action_mode", "observe_phase", "planner", "success_bonus"}
+            clash = sorted(k for k in self.task_overrides if k.partition(".")[0] in owned)
+            if clash:
+                raise ValueError(f"task_overrides {clash} are settings of the training config itself: use its "
+                                 f"own fields/flags (episode_steps, action_duration_s, action_mode, observe_phase, "
+                                 f"planner, success_bonus)")
             self.task_config()  # unknown or invalid settings fail here, not in the middle of a run
 
     def to_dict(self) -> dict:

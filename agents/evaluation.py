@@ -243,6 +243,13 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
     ep_path = out / "episodes.jsonl"
     done = {(r["object_id"], r["repeat"]) for r in _read_records(ep_path)}
     todo = [j for j in jobs if (j[0], j[1]) not in done]
+    summary_path, wall_path = out / "summary.json", out / "wall.json"
+    if not todo and summary_path.exists():  # finished before: nothing to run, the summary stands
+        old_summary = json.loads(summary_path.read_text())
+        if old_summary.get("spec_key") == spec.key() and old_summary.get("episodes") == len(jobs):
+            return old_summary
+    # wall-clock of earlier, possibly interrupted runs of this evaluation (updated after every episode)
+    before = float(json.loads(wall_path.read_text()).get("wall_s", 0.0)) if wall_path.exists() else 0.0
     t0 = time.perf_counter()
     bar = None
     if progress:
@@ -254,6 +261,7 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
+            atomic_write_json(wall_path, {"wall_s": round(before + time.perf_counter() - t0, 3)})
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(success=rec["success"], reason=rec["reason"][:20])
@@ -272,13 +280,8 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         bar.close()
     wall = time.perf_counter() - t0
     records = [r for r in _read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
-    before = 0.0  # a resumed evaluation adds the wall-clock of earlier runs that finished a summary
-    if (out / "summary.json").exists():
-        old_summary = json.loads((out / "summary.json").read_text())
-        if old_summary.get("spec_key") == spec.key():
-            before = float(old_summary.get("wall_s") or 0.0)
-    summary = summarise(records, spec, wall_s=before + wall, workers=workers)
+    summary = summarise(records, spec, wall_s=before + wall, workers=workers)  # all runs of this evaluation
     summary["wall_s_this_run"] = round(wall, 1)
     summary["episodes_per_min_this_run"] = round(60.0 * len(todo) / wall, 2) if todo and wall > 0 else None
-    atomic_write_json(out / "summary.json", summary)
+    atomic_write_json(summary_path, summary)
     return summary

@@ -12,7 +12,7 @@ agent gets the whole S (103).  ``state()`` always returns the whole S of Eq. 7.
 Episodes, modes, object choice and seeding are those of ``SoftGrasp-v0`` (the same
 :class:`envs.core.EpisodeDriver`): the joint action [wrist, f_0..f_3] is exactly the single-agent
 action, so equal actions give identical trajectories.  When the episode ends every agent is
-terminated (test mode) or truncated (50 steps) and ``agents`` becomes empty; stepping again
+terminated (test mode, and place mode after its scripted place) or truncated (50 steps) and ``agents`` becomes empty; stepping again
 without ``reset`` raises, as PettingZoo's conventions expect of a finished parallel env.
 """
 

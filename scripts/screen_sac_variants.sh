@@ -25,7 +25,7 @@ for tag in "${TAGS[@]}"; do
   out=runs/sac/$tag/seed0
   if [[ $tag == *_60k && ! -e $out ]]; then  # the longer runs continue their 2x10^4-step run
     src=runs/sac/${tag%_60k}/seed0
-    [[ -f $src/checkpoint.pt ]] || { echo "$tag continues $src: train that first" >&2; exit 2; }
+    [[ -f $src/final.pt ]] || { echo "$tag continues the finished run $src: train that first" >&2; exit 2; }
     mkdir -p "$(dirname "$out")" && cp -r "$src" "$out" && rm -f "$out/final.pt" "$out/summary.json"
   fi
   if [[ ! -f $out/final.pt ]]; then

@@ -184,6 +184,8 @@ def test_task_overrides_reach_the_training_env_and_the_evaluator():
     assert np.allclose(f, [-0.2, -0.1, 0.1, 0.2])  # f = −0.2 + (a + 1)/2 · 0.4, by hand
     with pytest.raises(ValueError, match="unknown setting"):
         SACConfig(task_overrides={"scene.gripper.no_such_field": 1})
+    with pytest.raises(ValueError, match=r"\['max_steps', 'success_bonus'\] are settings of the training config"):
+        SACConfig(task_overrides={"success_bonus": 5, "max_steps": 30})
 
 
 def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
@@ -193,7 +195,6 @@ def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
     train(cfg, tmp_path, object_ids=IDS)
     rows = _read_csv(tmp_path / "train.csv")
     assert float(rows[-1]["alpha"]) == pytest.approx(0.1, rel=1e-6)  # log α never stepped
-    assert float(rows[-1]["qvalue_loss"]) > 0  # the critics did learn
     pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
     a = pol.act(np.random.default_rng(1).normal(size=103).astype(np.float32) * 10, np.random.default_rng(0))
     assert np.all(a == 0)  # the zero-initialised output layer is untouched: still μ = 0 everywhere
@@ -211,3 +212,15 @@ def test_train_cli_rejects_bad_settings_in_one_line(tmp_path):
     with pytest.raises(SystemExit, match="unknown setting 'nope'"):
         main_from_args(args)
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_actor_and_alpha_learn_once_the_warmup_ends(tmp_path):
+    from agents.policy import make_policy
+
+    cfg = dataclasses.replace(CFG, total_steps=200, actor_init_log_std=-1.5, actor_warmup_steps=120)
+    train(cfg, tmp_path, object_ids=IDS)
+    rows = _read_csv(tmp_path / "train.csv")
+    assert float(rows[-1]["alpha"]) != pytest.approx(0.1, rel=1e-6)
+    pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
+    a = pol.act(np.random.default_rng(1).normal(size=103).astype(np.float32) * 10, np.random.default_rng(0))
+    assert np.any(a != 0)

@@ -143,9 +143,15 @@ def test_evaluate_end_to_end_and_refuses_mixing(tmp_path):
     again = evaluate(spec, tmp_path, progress=False)  # resume: nothing re-run
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 2
     assert again["mean_success"] == s["mean_success"]
-    # the wall-clock of a resumed evaluation is the earlier run's plus this one's, not this one's alone
-    assert again["wall_s"] == pytest.approx(s["wall_s"] + again["wall_s_this_run"], abs=0.11)
-    assert again["wall_s"] >= s["wall_s"] > 0
+    assert again == json.loads(json.dumps(s))  # a finished evaluation is returned as it stands, wall-clock included
+    # an interrupted one: its last episode lost, the rerun adds its own time to the earlier runs'
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    (tmp_path / "episodes.jsonl").write_text(lines[0] + "\n")
+    (tmp_path / "summary.json").unlink()
+    before = json.loads((tmp_path / "wall.json").read_text())["wall_s"]
+    resumed = evaluate(spec, tmp_path, progress=False)
+    assert resumed["episodes"] == 2 and before > 0
+    assert resumed["wall_s"] == pytest.approx(before + resumed["wall_s_this_run"], abs=0.11)
     with pytest.raises(ValueError, match="different evaluation"):
         evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path, progress=False)
 
