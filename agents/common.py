@@ -124,6 +124,11 @@ def residual_phi(action: np.ndarray, obs: np.ndarray, half_range_rad: float) -> 
 
 
 # ------------------------------------------------------------------ configuration
+# TaskConfig fields that TrainConfig sets from its own fields (TaskConfig name → TrainConfig name)
+_OWNED_TASK_FIELDS = {"planner": "planner", "max_steps": "episode_steps", "action_duration_s": "action_duration_s",
+                      "action_mode": "action_mode", "observe_phase": "observe_phase", "success_bonus": "success_bonus"}
+
+
 @dataclass
 class TrainConfig:
     """Fields every trainer shares (subclasses add the algorithm's own)."""
@@ -155,12 +160,10 @@ class TrainConfig:
             raise ValueError(f"success_bonus={self.success_bonus} needs train_mode 'place' or 'test' (only those "
                              "episodes run the scripted place that decides success)")
         if self.task_overrides:
-            owned = {"max_steps", "action_duration_s", "action_mode", "observe_phase", "planner", "success_bonus"}
-            clash = sorted(k for k in self.task_overrides if k.partition(".")[0] in owned)
+            clash = sorted(k for k in self.task_overrides if k.partition(".")[0] in _OWNED_TASK_FIELDS)
             if clash:
                 raise ValueError(f"task_overrides {clash} are settings of the training config itself: use its "
-                                 f"own fields/flags (episode_steps, action_duration_s, action_mode, observe_phase, "
-                                 f"planner, success_bonus)")
+                                 f"own fields/flags ({', '.join(_OWNED_TASK_FIELDS.values())})")
             self.task_config()  # unknown or invalid settings fail here, not in the middle of a run
 
     def to_dict(self) -> dict:
@@ -171,11 +174,9 @@ class TrainConfig:
         """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields)."""
         from multifinger.task import TaskConfig
 
-        from agents.evaluation import apply_overrides
+        from multifinger.config import apply_overrides
 
-        base = TaskConfig(planner=self.planner, max_steps=self.episode_steps, action_duration_s=self.action_duration_s,
-                          action_mode=self.action_mode, observe_phase=self.observe_phase,
-                          success_bonus=self.success_bonus, **kw)
+        base = TaskConfig(**{task: getattr(self, own) for task, own in _OWNED_TASK_FIELDS.items()}, **kw)
         return apply_overrides(base, self.task_overrides) if self.task_overrides else base
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from multifinger.atomic import atomic_write_json
+from multifinger.config import apply_overrides  # noqa: F401  (re-exported: EvalSpec.task_overrides' rules)
 
 SPLITS = ("train", "test")
 
@@ -59,24 +60,6 @@ def _task_config(spec: EvalSpec):
     from multifinger.task import TaskConfig
 
     return apply_overrides(TaskConfig(planner=spec.planner), spec.task_overrides)
-
-
-def apply_overrides(config, overrides: dict):
-    """``dataclasses.replace`` with dotted keys for nested dataclasses ("residual.latch_pose": False)."""
-    top: dict = {}
-    nested: dict[str, dict] = {}
-    for key, value in overrides.items():
-        head, _, rest = key.partition(".")
-        if not any(f.name == head for f in dataclasses.fields(config)):
-            raise ValueError(f"unknown setting {key!r} for {type(config).__name__}; "
-                             f"known: {[f.name for f in dataclasses.fields(config)]}")
-        if rest:
-            nested.setdefault(head, {})[rest] = value
-        else:
-            top[head] = value
-    for head, sub in nested.items():
-        top[head] = apply_overrides(top.get(head, getattr(config, head)), sub)
-    return dataclasses.replace(config, **top)
 
 
 # ------------------------------------------------------------------ worker side

@@ -12,6 +12,7 @@ Every number that shapes the physics lives here, so that an experiment is descri
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -134,3 +135,21 @@ class SceneConfig:
                 f"wrist_height_min_m ({self.wrist_height_min_m}) must be below wrist_height_max_m "
                 f"({self.wrist_height_max_m})"
             )
+
+
+def apply_overrides(config, overrides: dict):
+    """``dataclasses.replace`` with dotted keys for nested dataclasses ("residual.latch_pose": False)."""
+    top: dict = {}
+    nested: dict[str, dict] = {}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if not any(f.name == head for f in dataclasses.fields(config)):
+            raise ValueError(f"unknown setting {key!r} for {type(config).__name__}; "
+                             f"known: {[f.name for f in dataclasses.fields(config)]}")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            top[head] = value
+    for head, sub in nested.items():
+        top[head] = apply_overrides(top.get(head, getattr(config, head)), sub)
+    return dataclasses.replace(config, **top)

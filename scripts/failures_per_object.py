@@ -13,14 +13,17 @@ giving the same name more than once.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import reproduce_paper as rp  # noqa: E402  (reads an evaluation's records, cut lines and repeats dropped)
 
 SHORT = {"not_lifted": "not lifted", "dropped_before_target": "dropped", "outside_target": "outside",
          "stuck_to_gripper": "stuck", "success": "success"}
@@ -31,12 +34,11 @@ def load(pairs: list[str]) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = {}
     for pair in pairs:
         name, sep, folder = pair.partition("=")
-        path = Path(folder) / "episodes.jsonl"
         if not sep or not name:
             raise SystemExit(f"expected NAME=FOLDER, got {pair!r}")
-        if not path.exists():
-            raise SystemExit(f"{path} does not exist (expected an evaluation folder for {name!r})")
-        out.setdefault(name, []).extend(json.loads(line) for line in path.read_text().splitlines() if line.strip())
+        if not (Path(folder) / "episodes.jsonl").exists():
+            raise SystemExit(f"{Path(folder) / 'episodes.jsonl'} does not exist (expected an evaluation folder for {name!r})")
+        out.setdefault(name, []).extend(rp._records(Path(folder)))
     return out
 
 
@@ -52,7 +54,10 @@ def report(recs: dict[str, list[dict]]) -> str:
     names = list(recs)
     ids = sorted({r["object_id"] for rs in recs.values() for r in rs})
     flat = {i: get_entry(i).extents_m[2] for i in ids}  # smallest extent, m
-    per = {n: {i: [r for r in recs[n] if r["object_id"] == i] for i in ids} for n in names}
+    per: dict[str, dict[int, list[dict]]] = {n: {i: [] for i in ids} for n in names}
+    for n in names:  # records grouped by object in one pass
+        for r in recs[n]:
+            per[n][r["object_id"]].append(r)
     edges = np.quantile([flat[i] for i in ids], [1 / 3, 2 / 3])
     groups = {f"flat (smallest extent < {100 * edges[0]:.1f} cm)": [i for i in ids if flat[i] < edges[0]],
               "middle": [i for i in ids if edges[0] <= flat[i] < edges[1]],
