@@ -1,45 +1,32 @@
-"""The paper's baseline grasp synergy (Sec. V), implemented exactly as described.
+"""The paper's baseline grasp synergy (Sec. V) as a policy of the test protocol.
 
-* the wrist is aligned vertically with the centre of the target object;
-* it is rotated by the yaw of the planner's best grasp (fingers 0 and 2 on the closing axis);
-* h comes from the Z of the object's centre and the base of the palm box: the palm base is put
-  ``finger_reach_m`` above the centre, the height below the palm at which the closed fingertips
-  meet (8 cm for F = 0.2 on our 9.5 cm fingers), clipped to the paper's range [11, 20] cm;
-* all four fingers get F = [0.2]*4 to close; the object is lifted; the shared scripted place
-  carries it to the red region and releases it with F = [-0.2]*4.
+The synergy itself — over the object's centre, the best grasp's yaw, the palm ``finger_reach_m``
+above the centre (clipped to [11, 20] cm), all four fingers closing with F = 0.2, lift — lives in
+:class:`multifinger.task.SynergyConfig` and :meth:`multifinger.task.PickPlaceTask.run_synergy`; this
+policy runs it with the episode's settings or with the keyword arguments it is given
+(``close_command_rad``, ``finger_reach_m``, ``close_time_s``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from agents.policy import Policy, register_policy
-from multifinger.task import PickPlaceTask, grasp_to_wrist_yaw, synergy_height_m
+from agents.policy import Policy, check_settings, register_policy
+from multifinger.task import PickPlaceTask, SynergyConfig
 
 
 class BaselineSynergy(Policy):
-    """All four fingers close together with F = 0.2 over the object's centre."""
+    """All four fingers close together over the object's centre (paper Sec. V)."""
 
     name = "baseline"
 
-    def __init__(self, close_command_rad: float = 0.2, finger_reach_m: float = 0.08, close_time_s: float = 1.0) -> None:
-        self.close_command_rad = close_command_rad  # paper Sec. V
-        self.finger_reach_m = finger_reach_m  # ours: palm base to the closed tips, measured on the free finger
-        self.close_time_s = close_time_s  # ours
+    def __init__(self, **synergy) -> None:
+        check_settings(SynergyConfig, synergy, "baseline")
+        self.synergy = SynergyConfig(**synergy) if synergy else None  # None: the episode's own TaskConfig.synergy
 
     def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
         """Descend over the centre, close, lift to the top of the height range."""
-        sc, cfg = task.scene, task.config.scene
-        centre = sc.object_state().centre_m
-        yaw = grasp_to_wrist_yaw(task.grasps[0].yaw_rad) if task.grasps else 0.0
-        h = synergy_height_m(centre[2], self.finger_reach_m, cfg)
-        task.wrist_xy = (float(centre[0]), float(centre[1]))
-        sc.move_wrist(centre[0], centre[1], cfg.wrist_height_max_m, yaw)
-        sc.move_wrist(centre[0], centre[1], h, yaw)
-        sc.command_fingers([self.close_command_rad] * 4)
-        sc.advance(self.close_time_s)
-        sc.move_wrist(centre[0], centre[1], cfg.wrist_height_max_m, yaw, speed_mps=task.config.carry_speed_mps)
-        task.max_lift_m = max(task.max_lift_m, sc.lift_height_m())
+        task.run_synergy(self.synergy)
 
 
 register_policy("baseline", lambda **kw: BaselineSynergy(**kw))

@@ -1,20 +1,46 @@
-"""Sub-commands of ``multifinger`` that run policies: evaluate, quickstart (and train, added by the RL modules)."""
+"""The ``multifinger`` command: one entry point for the researchers' jobs.
+
+:func:`main` builds the whole parser: the simulation core's sub-commands (``bench``, ``lift-test``,
+``vision``, from :mod:`multifinger.cli` and :mod:`multifinger.vision.cli`), the ones that run
+policies (``evaluate``, ``quickstart``, here) and ``train`` (:mod:`agents.train_cli`).
+
+Bad input ends in one line on stderr naming the value and what was expected, with exit status 2:
+argument values are checked by the parser, and a ``ValueError``, ``FileNotFoundError`` or
+checkpoint error raised by a command becomes ``multifinger: error: <message>``.  Any other
+exception is a bug: one line with its type, exit status 1.  ``multifinger --debug …`` prints the
+traceback instead.  Run it as ``multifinger …`` or ``python -m agents.cli …``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import re
+import sys
+import traceback
+from pathlib import Path
 
+from multifinger import cli as core_cli
+from multifinger.cli import (PLANNERS, Parser, existing_file, key_value, non_negative_int, output_folder,
+                             parse_key_values, positive_int, task_config_from_overrides)
+from multifinger.vision import cli as vision_cli
 
+__all__ = ["build_parser", "main", "parse_key_values", "register"]
+
+# ------------------------------------------------------------------ evaluate
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
 
     kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.task_set, "--task-set")
     if args.checkpoint:
+        kwargs["checkpoint"] = args.checkpoint
+    build_policy(args.policy, kwargs)  # name, keywords and checkpoint, checked before any episode runs
+    if args.checkpoint:
         from agents.learned import checkpoint_task_overrides
 
-        kwargs["checkpoint"] = args.checkpoint
         overrides = {**checkpoint_task_overrides(args.checkpoint), **overrides}  # the run's own episode settings
+    task_config_from_overrides(overrides, planner=args.planner)
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
                     base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
     if overrides:
@@ -23,18 +49,42 @@ def _evaluate(args: argparse.Namespace) -> None:
     _print_summary(summary)
 
 
-def parse_key_values(items: list[str] | None, flag: str) -> dict:
-    """``["k=v", ...]`` → ``{k: v}``; values are read as JSON when they parse (numbers, booleans), else as text."""
-    out = {}
-    for item in items or []:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"multifinger: {flag} expects KEY=VALUE, got {item!r}")
-        try:
-            out[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key] = raw
-    return out
+_KEYWORD_ERROR = re.compile(r"^([\w.<>]+)\(\) got (?:an unexpected|multiple values for) keyword argument '(\w+)'$")
+
+
+def build_policy(name: str, kwargs: dict):
+    """``agents.policy.make_policy(name, **kwargs)``; a keyword the policy does not take is a ValueError
+    naming it and the keywords the policy accepts."""
+    from agents.policy import make_policy
+
+    try:
+        return make_policy(name, **kwargs)
+    except TypeError as exc:
+        match = _KEYWORD_ERROR.match(str(exc))
+        if match is None or match.group(2) not in kwargs:
+            raise  # not a keyword the user passed: a bug, shown as such
+        accepted = _accepted_keywords(match.group(1), exc)
+        raise ValueError(f"policy {name!r} takes no keyword {match.group(2)!r} (from --policy-arg or --checkpoint)"
+                         + (f"; it accepts {', '.join(accepted)}" if accepted else "; it accepts none")) from None
+
+
+def _accepted_keywords(qualname: str, exc: TypeError) -> list[str]:
+    """The keyword parameters of the callable named ``qualname`` in ``exc``'s message, looked up where it was called."""
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    if tb is None:
+        return []
+    owner, *attrs = qualname.split(".")
+    obj = tb.tb_frame.f_locals.get(owner, tb.tb_frame.f_globals.get(owner))
+    for attr in attrs:
+        obj = getattr(obj, attr, None)
+    try:
+        params = inspect.signature(obj).parameters.values()
+    except (TypeError, ValueError):
+        return []
+    return [p.name for p in params
+            if p.name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
 
 
 def _print_summary(summary: dict) -> None:
@@ -45,6 +95,7 @@ def _print_summary(summary: dict) -> None:
     print(json.dumps(summary))
 
 
+# ------------------------------------------------------------------ quickstart
 def _quickstart(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
 
@@ -54,32 +105,96 @@ def _quickstart(args: argparse.Namespace) -> None:
     print(f"episode records: {args.out}/episodes.jsonl   summary: {args.out}/summary.json")
 
 
+def _ceiling(args: argparse.Namespace) -> None:
+    from agents.ceiling import run_ceiling
+
+    s = run_ceiling(args.out, split=args.split, repeats=args.repeats, limit=args.limit, workers=args.workers)
+    print((Path(args.out) / "summary.md").read_text())
+    print(json.dumps({k: s[k] for k in ("synergy", "best_fixed", "ceiling")}))
+
+
 def register(sub) -> None:
-    """Add this module's sub-commands to the ``multifinger`` parser."""
+    """Add ``evaluate``, ``train``, ``ceiling`` and ``quickstart`` to the ``multifinger`` parser."""
+    from agents import train_cli  # `multifinger train` lives with the RL code
     from agents.evaluation import SPLITS
 
-    e = sub.add_parser("evaluate", help="the paper's test protocol for a policy")
-    e.add_argument("--policy", required=True, help="baseline | random | sac | masac | isac")
-    e.add_argument("--split", default="test", choices=list(SPLITS))
-    e.add_argument("--repeats", type=int, default=5, help="repetitions with different seeds (paper: 5)")
-    e.add_argument("--limit", type=int, default=None, help="only the first N objects of the split")
-    e.add_argument("--workers", type=int, default=1, help="parallel worker processes")
-    e.add_argument("--seed", type=int, default=0, help="base seed of the repetitions")
-    e.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
-    e.add_argument("--checkpoint", default=None, help="checkpoint of a learned policy")
-    e.add_argument("--policy-arg", action="append", metavar="KEY=VALUE",
+    e = sub.add_parser("evaluate", help="the paper's test protocol for a policy",
+                       description="The paper's test protocol (Sec. V) for a policy; resumes a matching --out.")
+    e.add_argument("--policy", required=True, help="baseline | random | constant | sac | masac | isac")
+    e.add_argument("--split", default="test", choices=list(SPLITS), help="object split")
+    e.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
+    e.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")
+    e.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes")
+    e.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the repetitions")
+    e.add_argument("--planner", default="ggcnn", choices=PLANNERS, help="grasp planner of the episodes")
+    e.add_argument("--checkpoint", type=existing_file, default=None,
+                   help="checkpoint of a learned policy (needed by sac, masac, isac)")
+    e.add_argument("--policy-arg", action="append", type=key_value, metavar="KEY=VALUE",
                    help="keyword argument of the policy, e.g. close_command_rad=0.4 for the baseline (repeatable)")
-    e.add_argument("--task-set", action="append", metavar="KEY=VALUE",
+    e.add_argument("--task-set", action="append", type=key_value, metavar="KEY=VALUE",
                    help="episode setting, dotted for nested ones, e.g. residual.latch_pose=false (repeatable)")
-    e.add_argument("--out", required=True, help="output folder (resumes a matching evaluation)")
+    e.add_argument("--out", type=output_folder, required=True, help="output folder (resumes a matching evaluation)")
     e.set_defaults(func=_evaluate)
-
-    from agents import train_cli  # `multifinger train` lives with the RL code
 
     train_cli.register(sub)
 
-    q = sub.add_parser("quickstart", help="a few-minute run of the main job on defaults")
-    q.add_argument("--limit", type=int, default=10)
-    q.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
-    q.add_argument("--out", default="runs/quickstart")
+    c = sub.add_parser("ceiling", help="the grasp ceiling: the protocol with every variant of a grid of synergies",
+                       description="Runs the protocol episodes with every open-loop synergy of the documented grid "
+                                   "(agents/ceiling.py), the same seeds for all; writes per-variant records and a "
+                                   "summary (synergy, best fixed variant, ceiling), overall and per object.")
+    c.add_argument("--split", default="test", choices=list(SPLITS), help="object split")
+    c.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
+    c.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")
+    c.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes")
+    c.add_argument("--out", type=output_folder, required=True, help="output folder (resumes a matching run)")
+    c.set_defaults(func=_ceiling)
+
+    q = sub.add_parser("quickstart", help="a few-minute run of the main job on defaults",
+                       description="The paper's baseline synergy on the first test objects, one repetition.")
+    q.add_argument("--limit", type=positive_int, default=10, help="number of test objects (the first N)")
+    q.add_argument("--planner", default="ggcnn", choices=PLANNERS, help="grasp planner of the episodes")
+    q.add_argument("--out", type=output_folder, default="runs/quickstart", help="output folder")
     q.set_defaults(func=_quickstart)
+
+
+# ------------------------------------------------------------------ the command
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with all sub-commands."""
+    p = Parser(prog="multifinger", description="One entry point for the researchers' jobs: physics checks, "
+               "evaluation of policies (the paper's protocol), RL training, the GG-CNN planner.")
+    p.add_argument("--debug", action="store_true", help="print the traceback of an error")
+    sub = p.add_subparsers(dest="command", required=True)
+    core_cli.register(sub)
+    register(sub)
+    vision_cli.register(sub)
+    return p
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Exception types that report bad input, not a bug (checkpoint errors only once their module is loaded)."""
+    errors: tuple[type[BaseException], ...] = (ValueError, FileNotFoundError)
+    common = sys.modules.get("agents.common")  # imports torch: looked up, not imported
+    return errors + ((common.CheckpointError,) if common is not None else ())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0, 2 for bad input, 1 for a bug)."""
+    core_cli.import_pybullet_quietly()
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except Exception as exc:  # noqa: BLE001 - every error ends in one line (or the traceback with --debug)
+        user = isinstance(exc, _user_errors())
+        if args.debug:
+            traceback.print_exc()
+        else:
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            print(f"multifinger: error: {text}" if user else
+                  f"multifinger: error: {type(exc).__name__}: {text} (run with --debug for the traceback)",
+                  file=sys.stderr)
+        return 2 if user else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

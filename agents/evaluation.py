@@ -6,10 +6,10 @@ once (one JSON object a line, flushed and fsync'ed), so an interrupted evaluatio
 stopped; ``summary.json`` is written atomically at the end.  An ``--out`` folder that holds a
 *different* evaluation (other policy, split, seeds or settings) is refused, never mixed.
 
-Confidence intervals: the 95 % interval of the mean success is a percentile bootstrap over
-*objects* (each object's repetitions resampled together, 10,000 resamples, seeded), which accounts
-for the objects being the main source of variance; the Wilson score interval over all episodes is
-reported beside it.
+Confidence intervals (:mod:`multifinger.stats`): the 95 % interval of the mean success is a percentile
+bootstrap over *objects* (each object's repetitions resampled together, 10,000 resamples, seeded), which
+accounts for the objects being the main source of variance; the Wilson score interval over all episodes
+is reported beside it.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import dataclasses
 import fcntl
 import hashlib
 import json
-import math
 import multiprocessing as mp
 import os
 import time
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from multifinger.atomic import atomic_write_json
+from multifinger.stats import failure_counts, mean_success, read_records, success_table, table_ci, wilson_ci
 from multifinger.config import apply_overrides  # noqa: F401  (re-exported: EvalSpec.task_overrides' rules)
 
 SPLITS = ("train", "test")
@@ -45,6 +45,14 @@ class EvalSpec:
     planner: str = "ggcnn"
     policy_kwargs: dict = field(default_factory=dict)
     task_overrides: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.split not in SPLITS:
+            raise ValueError(f"unknown split {self.split!r}; expected one of {list(SPLITS)}")
+        if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
+            raise ValueError(f"repeats must be an integer >= 1, got {self.repeats!r}")
+        if self.limit is not None and (isinstance(self.limit, bool) or not isinstance(self.limit, int) or self.limit < 1):
+            raise ValueError(f"limit must be None (all objects) or an integer >= 1, got {self.limit!r}")
 
     def key(self) -> str:
         """A stable hash of the spec."""
@@ -83,22 +91,18 @@ def _init_worker(spec_dict: dict) -> None:
 
 
 def run_episode(task, policy, object_id: int, repeat: int, seed: int) -> dict:
-    """One protocol episode: reset, the policy's grasp phase, scripted place, judged success."""
-    from multifinger.scene import PhysicsDivergenceError
+    """One protocol episode (:meth:`multifinger.task.PickPlaceTask.run_protocol`) with ``policy``'s grasp phase.
 
+    The record holds only what the episode determines — the same (spec, object, repeat, seed) gives the same
+    record in any process, worker layout or order; the wall-clock of the episode is returned apart, under
+    ``"duration_s"``, and stored in ``timings.jsonl``, not in the records.
+    """
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    try:
-        task.reset(object_id, seed=seed)
-        policy.grasp(task, rng)
-        steps = task.t
-        success, reason = task.place()
-    except PhysicsDivergenceError as exc:
-        success, reason, steps = False, f"physics_divergence: {exc}", task.t
-    return {"object_id": int(object_id), "repeat": int(repeat), "seed": int(seed), "success": bool(success),
-            "reason": reason, "max_lift_m": round(float(task.max_lift_m), 4), "agent_steps": int(steps),
-            "num_grasps": len(task.grasps), "sim_time_s": round(task.scene.sim_time_s, 3),
-            "duration_s": round(time.perf_counter() - t0, 3)}
+    rec = task.run_protocol(object_id, seed, lambda t: policy.grasp(t, rng))
+    rec = {"object_id": rec.pop("object_id"), "repeat": int(repeat), **rec}
+    rec["duration_s"] = round(time.perf_counter() - t0, 3)
+    return rec
 
 
 def _work(job: tuple[int, int, int]) -> dict:
@@ -106,55 +110,19 @@ def _work(job: tuple[int, int, int]) -> dict:
     return run_episode(_WORKER["task"], _WORKER["policy"], object_id, repeat, seed)
 
 
-# ------------------------------------------------------------------ statistics
-def bootstrap_ci(per_object: np.ndarray, n_boot: int = 10_000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
-    """Percentile bootstrap CI of the mean success, resampling objects (rows of ``per_object``)."""
-    per_object = np.asarray(per_object, float)
-    if per_object.shape[0] < 2:
-        m = float(per_object.mean()) if per_object.size else float("nan")
-        return m, m
-    rng = np.random.default_rng(seed)
-    means = per_object.mean(axis=1)
-    idx = rng.integers(0, len(means), size=(n_boot, len(means)))
-    boot = means[idx].mean(axis=1)
-    lo, hi = np.quantile(boot, [(1 - level) / 2, 1 - (1 - level) / 2])
-    return float(lo), float(hi)
-
-
-def wilson_ci(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval for ``k`` successes in ``n`` trials."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return c - h, c + h
-
-
+# ------------------------------------------------------------------ summary
 def summarise(records: list[dict], spec: EvalSpec, wall_s: float | None = None, workers: int = 1) -> dict:
     """Mean success, per-repetition success, CIs and failure reasons of a set of episode records."""
-    ids = sorted({r["object_id"] for r in records})
-    reps = sorted({r["repeat"] for r in records})
-    table = np.full((len(ids), len(reps)), np.nan)
-    for r in records:
-        table[ids.index(r["object_id"]), reps.index(r["repeat"])] = float(r["success"])
-    complete = table[~np.isnan(table).any(axis=1)]
-    k = int(sum(r["success"] for r in records))
-    n = len(records)
-    reasons: dict[str, int] = {}
-    for r in records:
-        key = r["reason"].split(":")[0]
-        reasons[key] = reasons.get(key, 0) + 1
+    table = success_table(records)
+    k = sum(bool(r["success"]) for r in records)
     out = {
         "policy": spec.policy, "split": spec.split, "planner": spec.planner, "spec_key": spec.key(),
-        "episodes": n, "objects": len(ids), "repeats": len(reps),
-        "mean_success": k / n if n else float("nan"),
-        "per_repeat_success": {str(rep): float(np.nanmean(table[:, j])) for j, rep in enumerate(reps)},
-        "ci95_bootstrap_objects": bootstrap_ci(complete) if len(complete) else None,
-        "ci95_wilson": wilson_ci(k, n),
-        "failure_reasons": dict(sorted(reasons.items())),
-        "mean_episode_s": float(np.mean([r["duration_s"] for r in records])) if records else None,
+        "episodes": len(records), "objects": len(table.object_ids), "repeats": len(table.repeat_success()),
+        "mean_success": mean_success(records),
+        "per_repeat_success": {str(rep): v for rep, v in table.repeat_success().items()},
+        "ci95_bootstrap_objects": table_ci(table),
+        "ci95_wilson": wilson_ci(k, len(records)),
+        "failure_reasons": failure_counts(records),
     }
     if wall_s is not None:
         out["wall_s"] = round(wall_s, 1)
@@ -163,34 +131,30 @@ def summarise(records: list[dict], spec: EvalSpec, wall_s: float | None = None, 
 
 
 # ------------------------------------------------------------------ files
-def _read_records(path: Path) -> list[dict]:
+def _drop_partial_last_line(path: Path) -> None:
+    """Cut a last line that has no newline (the write a kill interrupted), so appends start on a fresh line."""
     if not path.exists():
-        return []
-    out = []
-    with open(path) as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:  # a line cut by a crash: that episode is simply re-run
-                continue
-    return out
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as fh:
+            fh.truncate(data.rfind(b"\n") + 1)
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True) -> dict:
     """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary."""
     from agents.policy import policy_names
 
-    if spec.split not in SPLITS:
-        raise ValueError(f"unknown split {spec.split!r}; expected one of {list(SPLITS)}")
     if spec.policy not in policy_names():
         raise ValueError(f"unknown policy {spec.policy!r}; expected one of {policy_names()}")
-    if spec.repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {spec.repeats}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    from agents.policy import make_policy
+    from multifinger.actions import make_action_map
+
+    make_policy(spec.policy, **spec.policy_kwargs).check(make_action_map(_task_config(spec)))  # fail before any file
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lock = open(out / ".lock", "w")
@@ -223,8 +187,10 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         entries = entries[: spec.limit]
     jobs = [(e.object_id, rep, episode_seed(spec.base_seed, rep, e.object_id))
             for rep in range(spec.repeats) for e in entries]
-    ep_path = out / "episodes.jsonl"
-    done = {(r["object_id"], r["repeat"]) for r in _read_records(ep_path)}
+    ep_path, timing_path = out / "episodes.jsonl", out / "timings.jsonl"
+    for path in (ep_path, timing_path):
+        _drop_partial_last_line(path)  # a line cut by a kill: that episode is simply run again
+    done = {(r["object_id"], r["repeat"]) for r in read_records(ep_path)}
     todo = [j for j in jobs if (j[0], j[1]) not in done]
     summary_path, wall_path = out / "summary.json", out / "wall.json"
     if not todo and summary_path.exists():  # finished before: nothing to run, the summary stands
@@ -239,16 +205,20 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"evaluate {spec.policy}", unit="ep")
-    with open(ep_path, "a") as fh:
+    with open(ep_path, "a") as fh, open(timing_path, "a") as th:
         def record(rec: dict) -> None:
-            fh.write(json.dumps(rec) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
+            duration = rec.pop("duration_s")
+            for f, row in ((fh, rec), (th, {"object_id": rec["object_id"], "repeat": rec["repeat"], "duration_s": duration})):
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
             atomic_write_json(wall_path, {"wall_s": round(before + time.perf_counter() - t0, 3)})
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(success=rec["success"], reason=rec["reason"][:20])
 
+        # episodes are written in job order whatever the number of workers, so the records file of a run
+        # is the same with 1 or K workers and after an interruption and resume
         if workers == 1 or len(todo) <= 1:
             _init_worker(dataclasses.asdict(spec))
             for job in todo:
@@ -257,13 +227,15 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         else:
             ctx = mp.get_context("spawn")
             with ctx.Pool(workers, initializer=_init_worker, initargs=(dataclasses.asdict(spec),)) as pool:
-                for rec in pool.imap_unordered(_work, todo):
+                for rec in pool.imap(_work, todo):
                     record(rec)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
-    records = [r for r in _read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
+    records = [r for r in read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
+    durations = [r["duration_s"] for r in read_records(timing_path)]
     summary = summarise(records, spec, wall_s=before + wall, workers=workers)  # all runs of this evaluation
+    summary["mean_episode_s"] = round(float(np.mean(durations)), 3) if durations else None
     summary["wall_s_this_run"] = round(wall, 1)
     summary["episodes_per_min_this_run"] = round(60.0 * len(todo) / wall, 2) if todo and wall > 0 else None
     atomic_write_json(summary_path, summary)

@@ -11,6 +11,7 @@ evaluator then runs the shared scripted place and judges success.  Two kinds exi
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from typing import Callable
 
@@ -27,6 +28,18 @@ class Policy:
     def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
         """Run the grasp phase; return once the action is frozen."""
         raise NotImplementedError
+
+    def check(self, action_map) -> None:
+        """Raise ``ValueError`` if this policy cannot act through ``action_map`` (called before an evaluation starts)."""
+
+
+def check_settings(cls: type, settings: dict, what: str) -> dict:
+    """``settings`` if every key is a field of dataclass ``cls``, else ``ValueError`` naming the unknown ones."""
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(settings) - set(names))
+    if unknown:
+        raise ValueError(f"unknown {what} setting(s) {unknown}; expected some of {names}")
+    return settings
 
 
 class ActionPolicy(Policy):
@@ -48,21 +61,32 @@ class RandomPolicy(ActionPolicy):
 
     name = "random"
 
+    def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
+        """Act until the freeze rule fires, with actions of the task's action-map size."""
+        self._dim = task.action_map.dim
+        super().grasp(task, rng)
+
     def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """A uniform sample of the action box."""
-        return rng.uniform(-1.0, 1.0, 6).astype(np.float32)
+        return rng.uniform(-1.0, 1.0, self._dim).astype(np.float32)
 
 
 class ConstantPolicy(ActionPolicy):
-    """The same normalised action every step (with ``action_mode="residual"``, zeros replay the synergy)."""
+    """The same normalised action every step (with the residual or episode action map, zeros replay the synergy)."""
 
     name = "constant"
 
     def __init__(self, action=(0.0,) * 6) -> None:
         a = np.asarray(action, dtype=np.float32)
-        if a.shape != (6,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"constant policy needs 6 finite action values, got {action!r}")
+        if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
+            raise ValueError(f"constant policy needs a list of finite action values, got {action!r}")
         self.action = a
+
+    def check(self, action_map) -> None:
+        """The action must have the map's length."""
+        if self.action.shape != (action_map.dim,):
+            raise ValueError(f"constant policy action has {self.action.size} values; action_mode="
+                             f"{action_map.mode!r} expects {action_map.dim} ({', '.join(action_map.names)})")
 
     def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The fixed action."""
@@ -95,8 +119,10 @@ def _load_builtin() -> None:
     if "baseline" in _REGISTRY:
         return
     from agents import baseline  # noqa: F401  (registers itself)
+    from agents.variants import GraspVariantPolicy
 
-    register_policy("random", lambda **_: RandomPolicy())
+    register_policy("random", lambda: RandomPolicy())
+    register_policy("grasp_variant", lambda **kw: GraspVariantPolicy(**kw))
     register_policy("constant", lambda **kw: ConstantPolicy(**kw))
     try:
         importlib.import_module("agents.learned")  # registers sac/masac/isac loaders (needs torch)

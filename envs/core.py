@@ -15,7 +15,7 @@ import warnings
 
 from multifinger.objects import get_entry, load_split
 from multifinger.scene import PhysicsDivergenceError
-from multifinger.task import PickPlaceTask, TaskConfig
+from multifinger.task import PHYSICS_ERROR, PickPlaceTask, TaskConfig
 
 MODES = ("train", "test", "place")  # "place" (ours): train-mode episodes that end with the scripted place
 
@@ -57,22 +57,20 @@ class EpisodeDriver:
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """One joint action; a test-mode episode that freezes (a place-mode one after its last step) runs the
         scripted place and terminates; that step's reward is Eq. 9 plus ``TaskConfig.success_bonus`` on success.
+        A physics divergence, in the step or in the place, terminates the episode with reward 0 and
+        ``info["reason"] == "physics_error"`` (the message in ``info["error"]``).
         """
         if self.done:
             raise RuntimeError("step() called on a finished episode: call reset() first")
         try:
             obs, reward, terminated, truncated, info = self.task.step(action)
         except PhysicsDivergenceError as exc:
-            # reported, never silent: a warning, info["reason"], and the episode ends here
-            warnings.warn(f"episode ended by a physics divergence: {exc}", RuntimeWarning, stacklevel=2)
-            self.done = True
-            info = self._info(self.task.info())
-            info.update(reason=f"physics_divergence: {exc}", physics_divergence=True)
-            self.last_info = info
-            return self.task.observation_safe(), 0.0, True, False, info
+            return self._end_by_divergence(str(exc))
         info = self._info(info)
         if (self.mode == "test" and self.task.should_freeze()) or (self.mode == "place" and truncated):
-            success, reason = self.task.place()
+            success, reason, error = self.task.finish()
+            if reason == PHYSICS_ERROR:
+                return self._end_by_divergence(error)
             obs = self.task.observation()
             info.update(success=success, reason=reason, lift_height_m=self.task.scene.lift_height_m())
             reward += self.task.config.success_bonus * float(success)  # 0 unless TaskConfig.success_bonus is set
@@ -81,11 +79,20 @@ class EpisodeDriver:
         self.last_info = info
         return obs, float(reward), bool(terminated), bool(truncated), info
 
+    def _end_by_divergence(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """End the episode after a physics divergence: reported in ``info`` and a warning, never silent."""
+        warnings.warn(f"episode ended by a physics divergence: {message}", RuntimeWarning, stacklevel=3)
+        self.done = True
+        info = self._info(self.task.info())
+        info.update(reason=PHYSICS_ERROR, error=message)
+        self.last_info = info
+        return self.task.observation_safe(), 0.0, True, False, info
+
     def _info(self, info: dict) -> dict:
         info = dict(info)
         info.setdefault("success", False)
         info.setdefault("reason", "")
-        info.setdefault("physics_divergence", False)
+        info.setdefault("error", "")
         return info
 
     def render(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:

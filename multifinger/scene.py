@@ -4,7 +4,7 @@
 multibody, written by :mod:`multifinger.urdf`), and loads one object per episode.  Both envs and
 every scripted policy drive the scene through the same small API:
 
-* :meth:`reset` — restore the empty scene, drop an object at a seeded random pose, let it settle;
+* :meth:`reset` — rebuild the world, drop an object at a seeded random pose, let it settle;
 * :meth:`command_wrist` / :meth:`command_fingers` — the paper's commands (wrist x, y, h, phi; F);
 * :meth:`step` / :meth:`advance` / :meth:`move_wrist` — simulate;
 * read-outs — wrist pose, segment points, tip positions, object pose and centre, kappa/tau;
@@ -15,7 +15,10 @@ Every PyBullet call names this scene's client, so any number of scenes live in o
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +37,24 @@ TABLE_CENTRE_XY_M = (0.35, 0.0)
 OBJECT_ROLLING_FRICTION_M = 1e-4  # ours
 OBJECT_SPINNING_FRICTION_M = 1e-3  # ours
 TORSION_MIN_KAPPA = 1.5  # 1/m; ours: below it a finger piece is straight for torsion purposes
+
+
+@contextlib.contextmanager
+def _quiet_native_stdout():
+    """Discard what native code writes to file descriptor 1 inside the block (Python's own output is flushed first)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no usable descriptor 1: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 class PhysicsDivergenceError(RuntimeError):
@@ -61,24 +82,38 @@ class GraspScene:
         if self.client < 0:
             raise RuntimeError("could not connect to PyBullet (only one GUI client per process is allowed)")
         self._closed = False
+        self.dt = self.config.physics.time_step_s
+        self.object_body: int | None = None
+        self.object_entry: objects_mod.ObjectEntry | None = None
+        self.rest_height_m = 0.0
+        self._build_world()
+
+    # ------------------------------------------------------------------ construction
+    def _build_world(self) -> None:
+        """Empty the client and build the table, target region and robot from scratch, arm at home.
+
+        Every episode starts from this: ``resetSimulation`` drops every body, constraint, contact
+        manifold and solver warm-start of the previous episode, and the bodies are created again in the
+        same order, so an episode cannot depend on what the client simulated before (restoring a saved
+        state does not clear Bullet's persistent contact caches, and a removed-and-reloaded object gets
+        other ids and another place in the broadphase).
+        """
+        c = self.client
+        pb.resetSimulation(physicsClientId=c)
         phys = self.config.physics
-        self.dt = phys.time_step_s
-        pb.setGravity(0, 0, phys.gravity_mps2, physicsClientId=self.client)
+        pb.setGravity(0, 0, phys.gravity_mps2, physicsClientId=c)
         params = dict(fixedTimeStep=phys.time_step_s, numSolverIterations=int(phys.solver_iterations),
                       deterministicOverlappingPairs=int(phys.deterministic_overlapping_pairs), numSubSteps=0)
         if phys.dantzig_solver:
             params["constraintSolverType"] = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
-        pb.setPhysicsEngineParameter(**params, physicsClientId=self.client)
+        with _quiet_native_stdout():  # Bullet prints two lines each time it (re)creates the Dantzig solver
+            pb.setPhysicsEngineParameter(**params, physicsClientId=c)
         self._build_table()
         self._build_robot()
         self.sim_time_s = 0.0
-        self.object_body: int | None = None
-        self.object_entry: objects_mod.ObjectEntry | None = None
-        self.rest_height_m = 0.0
+        self.object_body = None
         self._go_home()
-        self._empty_state = pb.saveState(physicsClientId=self.client)
 
-    # ------------------------------------------------------------------ construction
     def _build_table(self) -> None:
         c = self.client
         hx, hy, hz = TABLE_HALF_EXTENTS_M
@@ -140,16 +175,11 @@ class GraspScene:
 
     # ------------------------------------------------------------------ episode
     def reset(self, entry: "objects_mod.ObjectEntry | int", seed: int | None = None) -> ObjectState:
-        """Restore the empty scene, drop ``entry`` at a seeded random pose in the pick region, settle."""
+        """Rebuild the world, drop ``entry`` at a seeded random pose in the pick region, settle."""
         self._check_open()
         if isinstance(entry, (int, np.integer)):
             entry = objects_mod.get_entry(int(entry))
-        if self.object_body is not None:
-            pb.removeBody(self.object_body, physicsClientId=self.client)
-            self.object_body = None
-        pb.restoreState(stateId=self._empty_state, physicsClientId=self.client)
-        self._go_home()
-        self.sim_time_s = 0.0
+        self._build_world()
         rng = np.random.default_rng(seed)
         cfg = self.config
         xy = np.asarray(cfg.pick_centre_m) + rng.uniform(-cfg.pick_half_size_m, cfg.pick_half_size_m, 2)

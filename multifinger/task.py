@@ -17,62 +17,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
+from multifinger.actions import (ACTION_MODES, EpisodeActionConfig, ResidualConfig, SynergyConfig, grasp_to_wrist_yaw,
+                                 make_action_map, synergy_close_and_lift)
 from multifinger.config import SceneConfig
 from multifinger.gripper import NUM_FINGERS
 from multifinger.reward import RewardConfig, reward_terms
-from multifinger.scene import GraspScene
+from multifinger.scene import GraspScene, PhysicsDivergenceError
 
 NUM_GRASPS = 5  # paper Sec. IV-A: the top five GG-CNN grasps
 KT_CLIP = 200.0  # ours: |κ|, |τ| clipped to 200 1/m in observations (τ spikes where |v×a| is tiny)
 
 
-ACTION_MODES = ("absolute", "residual")
-
-
-@dataclass(frozen=True)
-class ResidualConfig:
-    """The residual action map (ours, not the paper's): the action perturbs the baseline synergy.
-
-    With ``TaskConfig(action_mode="residual")`` step ``t`` of an episode has a *base* command that
-    replays the baseline synergy of Sec. V on a fixed clock — descend to the baseline's height with
-    the fingers open, close with F = 0.2, lift to the top of the height range — and the normalised
-    action a ∈ [−1, 1]^6 moves it: h = base + a0·``h_range_m`` (descend/close; ignored while lifting),
-    φ = base yaw + a1·``phi_range_rad``, f_i = 0.2 + a_{2+i}·``finger_range_rad`` (close/lift; the
-    fingers stay open during the descent).  a = 0 is the synergy.  Results: docs/sac.md.
-    """
-
-    descend_steps: int = 8  # ours: 0.8 s at 0.1 s/step covers the ≤ 9 cm descent at 0.5 m/s²
-    close_steps: int = 10  # ours: the baseline's 1 s closing time
-    open_command_rad: float = 0.0  # ours: the fingers' rest command during the descent
-    close_command_rad: float = 0.2  # paper Sec. V: the baseline closes with F = [0.2]*4
-    finger_reach_m: float = 0.08  # the baseline's: palm base this far above the object's centre
-    lift_speed_mps: float = 0.10  # the baseline's lift speed (TaskConfig.carry_speed_mps)
-    h_range_m: float = 0.03  # ours: ±3 cm on the baseline height
-    phi_range_rad: float = 0.3  # ours: ±0.3 rad (±17°) on the best grasp's wrist yaw
-    finger_range_rad: float = 0.2  # ours: F = 0.2 ± 0.2, i.e. [0, 0.4] (the command range's upper half)
-    base_xy: str = "object_centre"  # "object_centre" (the baseline's) or "grasp" (the best grasp's, as Eq. 8)
-    latch_pose: bool = True  # ours: h and φ keep the last descent step's values once the fingers close
-
-    def __post_init__(self) -> None:
-        if self.descend_steps < 0 or self.close_steps < 0:
-            raise ValueError(f"descend_steps and close_steps must be >= 0, got {self.descend_steps}, {self.close_steps}")
-        for name in ("h_range_m", "phi_range_rad", "finger_range_rad", "lift_speed_mps", "finger_reach_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ResidualConfig.{name} must be finite and >= 0, got {v}")
-        if self.lift_speed_mps <= 0:
-            raise ValueError(f"ResidualConfig.lift_speed_mps must be positive, got {self.lift_speed_mps}")
-        if self.base_xy not in ("object_centre", "grasp"):
-            raise ValueError(f"ResidualConfig.base_xy must be 'object_centre' or 'grasp', got {self.base_xy!r}")
-
-    def phase(self, step: int) -> str:
-        """'descend', 'close' or 'lift' for the 0-based step index of an episode."""
-        if step < self.descend_steps:
-            return "descend"
-        return "close" if step < self.descend_steps + self.close_steps else "lift"
+PHYSICS_ERROR = "physics_error"  # the failure reason of an episode ended by a physics divergence
 
 
 @dataclass(frozen=True)
@@ -91,9 +51,12 @@ class TaskConfig:
     release_clearance_m: float = 0.02  # ours: object lowered to ~2 cm above the table before release
     settle_after_release_s: float = 1.5  # ours
     lifted_min_m: float = 0.03  # ours: "picked from its starting position" = at least 3 cm up at some point
-    action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F); "residual" (ours): see ResidualConfig
+    action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F) per step; "residual", "episode" (ours): actions.py
     observe_phase: bool = False  # ours: append t / max_steps to S (the residual map's base depends on t)
+    observation: str = "paper"  # "paper" = S of Eq. 7; "full" (ours) adds heights and the phase: ObservationLayout
     residual: ResidualConfig = field(default_factory=ResidualConfig)
+    synergy: SynergyConfig = field(default_factory=SynergyConfig)
+    episode_action: EpisodeActionConfig = field(default_factory=EpisodeActionConfig)
     success_bonus: float = 0.0  # ours (0 = the paper's Eq. 9 only): reward added on the last step of a test- or
     #                             place-mode episode whose scripted place succeeds (training on the test protocol, docs/sac.md)
 
@@ -106,37 +69,117 @@ class TaskConfig:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if not (math.isfinite(self.action_duration_s) and self.action_duration_s > 0):
             raise ValueError(f"action_duration_s must be positive, got {self.action_duration_s}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {list(OBSERVATIONS)}, got {self.observation!r}")
         if self.planner not in ("ggcnn", "geometric"):
             raise ValueError(f"planner must be 'ggcnn' or 'geometric', got {self.planner!r}")
 
 
+OBSERVATIONS = ("paper", "full")
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """The flat observation vector: named slots and the blocks every consumer indexes by name.
+
+    ``paper`` is S of Eq. 7: wrist (x, y, φ); the top-5 grasps, each (x, y, φ, Q), best first, zero rows
+    where fewer were planned; κ (finger-major, segment-minor, 1/m); τ (the same).  ``full`` (ours) appends
+    what the paper's text says is observed but Eq. 7 leaves out (Sec. IV-A: the wrist's Z "is an
+    independently observed as well as controlled quantity"; Eq. 6 gives every grasp a z): the wrist
+    height and each grasp's z (the surface height at the grasp pixel, from the depth image through
+    the camera model), then the episode phase t / T.  ``phase`` appends only the phase to ``paper``.
+    """
+
+    n_segments: int = 10
+    kind: str = "paper"  # one of OBSERVATIONS
+    phase: bool = False  # append the episode phase (always on with "full")
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {list(OBSERVATIONS)}, got {self.kind!r}")
+        if self.n_segments < 3:
+            raise ValueError(f"n_segments must be >= 3 (curvature and torsion need three points), got {self.n_segments}")
+
+    @classmethod
+    def of(cls, config: "TaskConfig") -> "ObservationLayout":
+        """The layout a task config produces."""
+        return cls(config.scene.gripper.segments_per_finger, config.observation, config.observe_phase)
+
+    # the blocks, in order
+    @property
+    def extras(self) -> list[str]:
+        """Names of the slots after τ."""
+        out = ["wrist_height"] + [f"grasp{k}_z" for k in range(NUM_GRASPS)] if self.kind == "full" else []
+        return out + (["episode_phase"] if self.phase or self.kind == "full" else [])
+
+    def names(self) -> list[str]:
+        """The name of every slot."""
+        names = ["wrist_x", "wrist_y", "wrist_yaw"]
+        for k in range(NUM_GRASPS):
+            names += [f"grasp{k}_{f}" for f in GRASP_FIELDS]
+        names += [f"kappa_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(self.n_segments)]
+        names += [f"tau_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(self.n_segments)]
+        return names + self.extras
+
+    @property
+    def dim(self) -> int:
+        """Number of slots."""
+        return 3 + len(GRASP_FIELDS) * NUM_GRASPS + 2 * NUM_FINGERS * self.n_segments + len(self.extras)
+
+    @property
+    def blocks(self) -> dict[str, slice]:
+        """``wrist``, ``grasps``, ``kappa``, ``tau`` and ``extras`` as slices of the vector."""
+        g0 = 3 + len(GRASP_FIELDS) * NUM_GRASPS
+        n = NUM_FINGERS * self.n_segments
+        return {"wrist": slice(0, 3), "grasps": slice(3, g0), "kappa": slice(g0, g0 + n), "tau": slice(g0 + n, g0 + 2 * n),
+                "extras": slice(g0 + 2 * n, self.dim)}
+
+    def index(self, name: str) -> int:
+        """The slot of ``name`` (e.g. ``grasp0_yaw``)."""
+        try:
+            return self.names().index(name)
+        except ValueError:
+            raise ValueError(f"no observation slot {name!r} in the {self.kind!r} layout") from None
+
+    def finger_indices(self, finger: int) -> np.ndarray:
+        """The κ and τ slots of one finger."""
+        if not 0 <= finger < NUM_FINGERS:
+            raise ValueError(f"finger must be in 0..{NUM_FINGERS - 1}, got {finger}")
+        b, n = self.blocks, self.n_segments
+        k0, t0 = b["kappa"].start + finger * n, b["tau"].start + finger * n
+        return np.concatenate([np.arange(k0, k0 + n), np.arange(t0, t0 + n)])
+
+    def shared_indices(self) -> np.ndarray:
+        """Everything that is not one finger's κ/τ: wrist, grasps and extras (the multi-agent env's shared part)."""
+        b = self.blocks
+        return np.concatenate([np.arange(0, b["kappa"].start), np.arange(b["extras"].start, self.dim)])
+
+    def kt_indices(self) -> np.ndarray:
+        """All κ and τ slots."""
+        b = self.blocks
+        return np.arange(b["kappa"].start, b["tau"].stop)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-slot (low, high): positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200 1/m,
+        heights [0, 1] m, phase [0, 1]."""
+        low = [-1.0, -1.0, -math.pi] + [-1.0, -1.0, 0.0, 0.0] * NUM_GRASPS
+        high = [1.0, 1.0, math.pi] + [1.0, 1.0, math.pi, 1.0] * NUM_GRASPS
+        n = 2 * NUM_FINGERS * self.n_segments
+        k = len(self.extras)
+        return np.array(low + [-KT_CLIP] * n + [0.0] * k, np.float32), np.array(high + [KT_CLIP] * n + [1.0] * k, np.float32)
+
+
+GRASP_FIELDS = ("x", "y", "yaw", "q")  # per grasp in S (paper Eq. 6-7: G = [(x, y), φ, Q])
+
+
 def observation_names(n_segments: int = 10, observe_phase: bool = False) -> list[str]:
-    """The name of every slot of the flat observation S (Eq. 7), plus ``episode_phase`` if observed."""
-    names = ["wrist_x", "wrist_y", "wrist_yaw"]
-    for k in range(NUM_GRASPS):
-        names += [f"grasp{k}_x", f"grasp{k}_y", f"grasp{k}_yaw", f"grasp{k}_q"]
-    names += [f"kappa_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(n_segments)]
-    names += [f"tau_f{i}_s{j}" for i in range(NUM_FINGERS) for j in range(n_segments)]
-    return names + (["episode_phase"] if observe_phase else [])
+    """The slot names of the ``paper`` layout (with the phase if asked): :meth:`ObservationLayout.names`."""
+    return ObservationLayout(n_segments, "paper", observe_phase).names()
 
 
 def observation_bounds(n_segments: int = 10, observe_phase: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Per-slot (low, high) of S: positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200, phase [0, 1]."""
-    low = [-1.0, -1.0, -math.pi] + [-1.0, -1.0, 0.0, 0.0] * NUM_GRASPS
-    high = [1.0, 1.0, math.pi] + [1.0, 1.0, math.pi, 1.0] * NUM_GRASPS
-    n = 2 * NUM_FINGERS * n_segments
-    extra_lo, extra_hi = ([0.0], [1.0]) if observe_phase else ([], [])
-    return (np.array(low + [-KT_CLIP] * n + extra_lo, np.float32), np.array(high + [KT_CLIP] * n + extra_hi, np.float32))
-
-
-def synergy_height_m(centre_z_m: float, finger_reach_m: float, scene: SceneConfig) -> float:
-    """The baseline synergy's palm height: ``finger_reach_m`` above the object's centre, clipped to Eq. 8's range."""
-    return float(np.clip(centre_z_m + finger_reach_m, scene.wrist_height_min_m, scene.wrist_height_max_m))
-
-
-def grasp_to_wrist_yaw(closing_axis_yaw_rad: float) -> float:
-    """Gripper yaw in [0, π/2) putting fingers 0 and 2 on the grasp's closing axis (square symmetry)."""
-    return float(np.mod(closing_axis_yaw_rad - math.pi / 4, math.pi / 2))
+    """Bounds of the ``paper`` layout (with the phase if asked): :meth:`ObservationLayout.bounds`."""
+    return ObservationLayout(n_segments, "paper", observe_phase).bounds()
 
 
 def make_planner(name: str):
@@ -144,7 +187,9 @@ def make_planner(name: str):
     if name == "ggcnn":
         from multifinger.vision.planner import GGCNNPlanner
 
-        return GGCNNPlanner()
+        # one thread: a convolution's float result may depend on the thread count, and an episode must not
+        # depend on the process it runs in (plan() is timed at one thread: docs/vision.md)
+        return GGCNNPlanner(num_threads=1)
     if name == "geometric":
         from multifinger.vision.base import GeometricPlanner
 
@@ -160,83 +205,41 @@ class PickPlaceTask:
         self.scene = scene or GraspScene(self.config.scene)
         self.planner = planner if planner is not None else make_planner(self.config.planner)
         self.n_segments = self.config.scene.gripper.segments_per_finger
-        self.obs_dim = 3 + 4 * NUM_GRASPS + 2 * NUM_FINGERS * self.n_segments + int(self.config.observe_phase)
+        self.layout = ObservationLayout.of(self.config)
+        self.obs_dim = self.layout.dim
         self.t = 0
         self.grasps: list = []
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
         self.max_lift_m = 0.0
         self.frozen = False
-        self.base_h_m = self.config.scene.wrist_height_max_m  # residual mode's base height (set at reset)
-        self.base_yaw_rad = 0.0
-        self._latched = (self.base_h_m, 0.0)  # residual mode's (h, φ) kept from the descent
+        self.action_map = make_action_map(self.config)
+        self.steps_per_episode = self.action_map.steps_per_episode()
 
-    # ------------------------------------------------------------------ action map (Eq. 8)
+    # ------------------------------------------------------------------ action map (actions.py)
     def action_to_command(self, action) -> tuple[float, float, np.ndarray]:
-        """Map a normalised action in [-1, 1]^6 to (h m, φ rad, F rad); out-of-range values are clipped."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2 + NUM_FINGERS,):
-            raise ValueError(f"action must have shape (6,) = [h, phi, f1..f4], got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
-        if self.config.action_mode == "residual":
-            return self._residual_command(a)
-        sc = self.config.scene
-        h = sc.wrist_height_min_m + 0.5 * (a[0] + 1.0) * (sc.wrist_height_max_m - sc.wrist_height_min_m)
-        phi = 0.5 * (a[1] + 1.0) * (math.pi / 2)  # paper Eq. 8: φ in [0, π/2]
-        g = sc.gripper
-        f = g.command_min_rad + 0.5 * (a[2:] + 1.0) * (g.command_max_rad - g.command_min_rad)
-        return float(h), float(phi), f
-
-    def _residual_command(self, a: np.ndarray) -> tuple[float, float, np.ndarray]:
-        """The residual map of :class:`ResidualConfig` at the current step ``self.t``."""
-        r, sc = self.config.residual, self.config.scene
-        g = sc.gripper
-        phase = r.phase(self.t)
-        if phase == "descend" or not r.latch_pose:
-            self._latched = (float(np.clip(self.base_h_m + a[0] * r.h_range_m, sc.wrist_height_min_m,
-                                           sc.wrist_height_max_m)), self.base_yaw_rad + float(a[1]) * r.phi_range_rad)
-        h, phi = self._latched
-        if phase == "lift":
-            h = sc.wrist_height_max_m
-        if phase == "descend":
-            f = np.full(NUM_FINGERS, r.open_command_rad)
-        else:
-            f = np.clip(r.close_command_rad + a[2:] * r.finger_range_rad, g.command_min_rad, g.command_max_rad)
-        return float(h), float(phi), f
+        """(h m, φ rad, F rad) of a normalised action at the current step (per-step action modes only)."""
+        if not hasattr(self.action_map, "to_command"):
+            raise ValueError(f"action_mode={self.config.action_mode!r} chooses grasp parameters, not (h, φ, F) commands")
+        return self.action_map.to_command(self.action_map.validate(action), self.t)
 
     def command_to_action(self, h_m: float, phi_rad: float, fingers) -> np.ndarray:
         """Inverse of :meth:`action_to_command` (for scripted policies and tests; absolute mode only)."""
         if self.config.action_mode != "absolute":
             raise ValueError(f"command_to_action inverts the absolute map only, not action_mode={self.config.action_mode!r}")
-        sc = self.config.scene
-        g = sc.gripper
-        a0 = 2.0 * (h_m - sc.wrist_height_min_m) / (sc.wrist_height_max_m - sc.wrist_height_min_m) - 1.0
-        a1 = 2.0 * phi_rad / (math.pi / 2) - 1.0
-        af = 2.0 * (np.asarray(fingers, float) - g.command_min_rad) / (g.command_max_rad - g.command_min_rad) - 1.0
-        return np.concatenate([[a0, a1], af]).astype(np.float32)
+        return self.action_map.to_action(h_m, phi_rad, fingers)
 
     # ------------------------------------------------------------------ episode
     def reset(self, object_id: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
         sc = self.scene
+        self.t, self.max_lift_m, self.frozen, self.grasps = 0, 0.0, False, []
         st = sc.reset(object_id, seed=seed)
         self.frame = sc.capture()
         self.grasps = list(self.planner.plan(self.frame, NUM_GRASPS))[:NUM_GRASPS]
         self.grasp_array[:] = 0.0
         for i, g in enumerate(self.grasps):
             self.grasp_array[i] = (g.x_m, g.y_m, g.yaw_rad, min(max(g.quality, 0.0), 1.0))  # Q clipped to [0, 1]
-        if self.grasps:
-            gx, gy, yaw = self.grasps[0].x_m, self.grasps[0].y_m, grasp_to_wrist_yaw(self.grasps[0].yaw_rad)
-        else:  # nothing graspable seen: stay over the capture point (documented fallback)
-            gx, gy, yaw = *self.scene.config.pick_centre_m, 0.0
-        if self.config.action_mode == "residual":  # the synergy's base: its XY and height rule
-            r, c = self.config.residual, sc.object_state().centre_m
-            if r.base_xy == "object_centre":
-                gx, gy = float(c[0]), float(c[1])
-            self.base_h_m = synergy_height_m(c[2], r.finger_reach_m, self.config.scene)
-            self.base_yaw_rad = float(yaw)
-            self._latched = (self.base_h_m, self.base_yaw_rad)
+        gx, gy, yaw = self.action_map.start_pose(self)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
         self.t = 0
@@ -254,24 +257,20 @@ class PickPlaceTask:
         self.max_lift_m = max(self.max_lift_m, self.scene.lift_height_m())
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Apply one normalised action; returns (obs, reward, terminated, truncated, info)."""
-        h, phi, f = self.action_to_command(action)
-        speed = None
-        if self.config.action_mode == "residual" and self.config.residual.phase(self.t) == "lift":
-            speed = self.config.residual.lift_speed_mps
-        self.apply_command(h, phi, f, speed_mps=speed)
+        """Apply one normalised action through the action map; returns (obs, reward, terminated, truncated, info)."""
+        self.action_map.apply(self, self.action_map.validate(action))
         self.t += 1
         r = self.reward()
-        truncated = self.t >= self.config.max_steps
+        truncated = self.t >= self.steps_per_episode
         return self.observation(), r, False, truncated, self.info()
 
     def should_freeze(self) -> bool:
         """The paper's test-time freeze rule: object 5 cm up, or the step budget spent."""
-        return self.scene.lift_height_m() >= self.config.freeze_lift_m or self.t >= self.config.max_steps
+        return self.scene.lift_height_m() >= self.config.freeze_lift_m or self.t >= self.steps_per_episode
 
     # ------------------------------------------------------------------ observation and reward
     def observation(self) -> np.ndarray:
-        """S of Eq. 7 as a float32 vector (layout: :func:`observation_names`)."""
+        """The observation vector (layout: :class:`ObservationLayout`, S of Eq. 7 by default)."""
         pos, yaw = self.scene.wrist_pose()
         kappa, tau = self.scene.curvature_torsion()
         parts = [
@@ -280,8 +279,12 @@ class PickPlaceTask:
             np.clip(kappa, -KT_CLIP, KT_CLIP).reshape(-1),
             np.clip(tau, -KT_CLIP, KT_CLIP).reshape(-1),
         ]
-        if self.config.observe_phase:
-            parts.append([min(self.t / self.config.max_steps, 1.0)])
+        if self.layout.kind == "full":
+            z = np.zeros(NUM_GRASPS)
+            z[: len(self.grasps)] = [g.z_m for g in self.grasps]
+            parts += [[pos[2]], np.clip(z, 0.0, 1.0)]
+        if self.layout.extras and self.layout.extras[-1] == "episode_phase":
+            parts.append([min(self.t / self.steps_per_episode, 1.0)])
         return np.concatenate(parts).astype(np.float32)
 
     def observation_safe(self) -> np.ndarray:
@@ -298,6 +301,61 @@ class PickPlaceTask:
         """Per-step diagnostics."""
         return {"object_id": int(self.scene.object_entry.object_id), "lift_height_m": self.scene.lift_height_m(),
                 "max_lift_m": self.max_lift_m, "step": self.t, "num_grasps": len(self.grasps)}
+
+    def run_synergy(self, synergy: SynergyConfig | None = None, yaw_rad: float | None = None, commands=None) -> None:
+        """The scripted grasp phase of the synergy (the baseline of Sec. V): over the object's centre, the best
+        grasp's yaw (0 without grasps), descend, close, lift to the top of the height range at the carry speed.
+
+        ``yaw_rad`` and ``commands`` (one per finger) replace the best grasp's yaw and the common command.
+        """
+        syn = synergy or self.config.synergy
+        sc, cfg = self.scene, self.config.scene
+        centre = sc.object_state().centre_m
+        if yaw_rad is None:
+            yaw_rad = grasp_to_wrist_yaw(self.grasps[0].yaw_rad) if self.grasps else 0.0
+        self.wrist_xy = (float(centre[0]), float(centre[1]))
+        synergy_close_and_lift(sc, self.wrist_xy[0], self.wrist_xy[1], yaw_rad, syn, commands,
+                               approach_h_m=cfg.wrist_height_max_m, lift_to_m=cfg.wrist_height_max_m,
+                               lift_speed_mps=self.config.carry_speed_mps)
+        self.max_lift_m = max(self.max_lift_m, sc.lift_height_m())
+
+    # ------------------------------------------------------------------ the protocol episode
+    def run_protocol(self, object_id: int, seed: int, grasp_phase: Callable[["PickPlaceTask"], None]) -> dict:
+        """One episode of the paper's test protocol (Sec. V): reset, ``grasp_phase(self)``, scripted place, judge.
+
+        ``grasp_phase`` runs until the action is frozen (a scripted synergy, or a policy stepping
+        :meth:`step` until :meth:`should_freeze`).  A physics divergence anywhere — reset, grasp phase or
+        place — ends the episode with reason :data:`PHYSICS_ERROR` (message in ``"error"``).  The record's
+        fields depend only on (config, object, seed, policy): the scene is rebuilt at every reset.
+        """
+        error = ""
+        try:
+            self.reset(object_id, seed=seed)
+            grasp_phase(self)
+        except PhysicsDivergenceError as exc:
+            success, reason, error = False, PHYSICS_ERROR, str(exc)
+        else:
+            success, reason, error = self.finish()
+        final = None
+        if self.scene.object_body is not None:
+            pos = self.scene.object_state().position_m
+            final = [float(v) for v in pos] if np.all(np.isfinite(pos)) else None
+        # full float precision (JSON keeps every bit): equal records mean bit-equal physics, not just equal rounding
+        return {"object_id": int(object_id), "seed": int(seed), "success": bool(success), "reason": reason,
+                "error": error, "max_lift_m": float(self.max_lift_m), "final_object_position_m": final,
+                "agent_steps": int(self.t), "num_grasps": len(self.grasps), "sim_time_s": round(self.scene.sim_time_s, 3)}
+
+    def finish(self) -> tuple[bool, str, str]:
+        """The end of a protocol episode: scripted place and judgement → (success, reason, error message).
+
+        A divergence during the place gives ``(False, PHYSICS_ERROR, message)``: the episode is over
+        either way, and the next :meth:`reset` rebuilds a clean world.
+        """
+        try:
+            success, reason = self.place()
+        except PhysicsDivergenceError as exc:
+            return False, PHYSICS_ERROR, str(exc)
+        return success, reason, ""
 
     # ------------------------------------------------------------------ scripted place and success
     def place(self) -> tuple[bool, str]:

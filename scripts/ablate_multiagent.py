@@ -1,4 +1,4 @@
-"""Multi-agent ablation (issue 6): MASAC / ISAC × finger parameter sharing on/off × seeds.  Resumable.
+"""Multi-agent ablation: MASAC / ISAC × finger parameter sharing on/off × seeds.  Resumable.
 
 1. train every variant × seed (default seeds 0 1 2, 2×10^4 steps) with ``multifinger train --algo
    masac|isac --share-fingers|--no-share-fingers``: finished runs are skipped, runs with a checkpoint
@@ -12,7 +12,8 @@
    differences from their per-episode files when those exist too.
 
     python scripts/ablate_multiagent.py                          # everything (hours: see docs/multiagent.md)
-    python scripts/ablate_multiagent.py --stage summary          # re-tabulate what exists
+    python scripts/ablate_multiagent.py --stage summary          # re-tabulate what exists under --runs
+    python scripts/ablate_multiagent.py --stage table            # re-tabulate the copies in --results (no runs needed)
     python scripts/ablate_multiagent.py --variants masac_shared --seeds 0 --steps 200 --limit 1 --repeats 1 \\
         --runs runs/scratch/ma_smoke --results runs/scratch/ma_smoke/results    # a smoke test
 """
@@ -29,9 +30,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
 
-import reproduce_paper as rp  # noqa: E402  (bootstrap CIs, atomic JSON, record and file copies)
+from multifinger import stats  # noqa: E402
 
 VARIANTS: dict[str, tuple[str, bool]] = {  # name → (algo, share_fingers)
     "masac_shared": ("masac", True),
@@ -45,7 +45,7 @@ VARIANTS: dict[str, tuple[str, bool]] = {  # name → (algo, share_fingers)
 def train_cmd(args: argparse.Namespace, variant: str, seed: int, out: Path, resume: bool) -> list[str]:
     """The ``multifinger train`` command line of one variant and seed."""
     algo, share = VARIANTS[variant]
-    cmd = [sys.executable, "-m", "multifinger.cli", "train", "--algo", algo,
+    cmd = [sys.executable, "-m", "agents.cli", "train", "--algo", algo,
            "--share-fingers" if share else "--no-share-fingers", "--seed", str(seed), "--steps", str(args.steps),
            "--planner", args.planner, "--out", str(out), "--no-progress"]
     for flag, value in (("--action-mode", args.action_mode), ("--kt-scale", args.kt_scale),
@@ -58,6 +58,7 @@ def train_cmd(args: argparse.Namespace, variant: str, seed: int, out: Path, resu
 def stage_train(args: argparse.Namespace) -> None:
     """Train every variant × seed that is not finished, ``--train-jobs`` processes at a time."""
     from agents.masac import CHECKPOINT_NAME, run_finished
+    from agents.recipes import run_jobs
 
     jobs = []
     for v in args.variants:
@@ -69,7 +70,7 @@ def stage_train(args: argparse.Namespace) -> None:
             resume = (out / CHECKPOINT_NAME).exists()
             jobs.append((f"{v} seed {s}" + (" (resume)" if resume else ""), train_cmd(args, v, s, out, resume),
                          Path(args.log_dir) / f"ma_{v}_seed{s}.log"))
-    rp.run_jobs(jobs, args.train_jobs, poll_s=2.0)
+    run_jobs(jobs, args.train_jobs, cwd=ROOT, poll_s=2.0)
 
 
 # ------------------------------------------------------------------ 2. evaluation
@@ -83,14 +84,12 @@ def eval_spec(args: argparse.Namespace, variant: str, ckpt: Path):
                     task_overrides=checkpoint_task_overrides(ckpt))  # the run's own episode settings
 
 
-def _suffix(args: argparse.Namespace) -> str:
-    return "" if args.limit is None and args.repeats == 5 else f"_l{args.limit}_r{args.repeats}"
-
-
 def eval_dir(args: argparse.Namespace, variant: str, seed: int) -> Path:
     """Where one seed's evaluation lives (runs of another length than 2×10^4 steps get their own folder)."""
+    from agents.recipes import protocol_suffix
+
     steps = "" if args.steps == 20_000 else f"_s{args.steps}"
-    return Path(args.runs) / "eval" / f"{variant}_seed{seed}{steps}{_suffix(args)}"
+    return Path(args.runs) / "eval" / f"{variant}_seed{seed}{steps}{protocol_suffix(args.limit, args.repeats)}"
 
 
 def stage_eval(args: argparse.Namespace) -> None:
@@ -98,34 +97,23 @@ def stage_eval(args: argparse.Namespace) -> None:
     from agents.evaluation import evaluate
     from agents.masac import FINAL_NAME
 
-    n_eps = rp._n_episodes(args)
     for v in args.variants:
         for s in args.seeds:
             ckpt = Path(args.runs) / v / f"seed{s}" / FINAL_NAME
             if not ckpt.exists():
                 print(f"[eval] {v} seed {s}: no {ckpt}, skipped")
                 continue
-            spec, out = eval_spec(args, v, ckpt), eval_dir(args, v, s)
-            done = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
-            if done.get("spec_key") == spec.key() and done.get("episodes") == n_eps:
-                print(f"[eval] {v} seed {s}: done ({out})")
-                continue
+            out = eval_dir(args, v, s)  # a finished evaluation returns its summary unchanged
             print(f"[eval] {v} seed {s} → {out}", flush=True)
-            r = evaluate(spec, out, workers=args.eval_workers, progress=not args.no_progress)
+            r = evaluate(eval_spec(args, v, ckpt), out, workers=args.eval_workers, progress=not args.no_progress)
             print(f"[eval] {v} seed {s}: success {100 * r['mean_success']:.1f}%  wall {r.get('wall_s')} s", flush=True)
 
 
 # ------------------------------------------------------------------ 3. summary
-def _merge(groups: list[dict[int, list[float]]]) -> dict[int, list[float]]:
-    out: dict[int, list[float]] = {}
-    for g in groups:
-        for k, v in g.items():
-            out.setdefault(k, []).extend(v)
-    return out
+def reference_rows(args: argparse.Namespace) -> tuple[dict, dict[str, stats.SuccessTable]]:
+    """Baseline and SAC entries of ``<sac-results>/summary.json`` (same protocol only) and their success tables."""
+    from agents.recipes import protocol_suffix
 
-
-def reference_rows(args: argparse.Namespace) -> tuple[dict, dict[str, dict[int, list[float]]]]:
-    """Baseline and SAC entries of ``<sac-results>/summary.json`` (same protocol only) and their per-object records."""
     path = Path(args.sac_results) / "summary.json"
     if not path.exists():
         return {}, {}
@@ -136,70 +124,76 @@ def reference_rows(args: argparse.Namespace) -> tuple[dict, dict[str, dict[int, 
               f"planner {s.get('planner')}): its rows are left out")
         return {}, {}
     rows = {k: s[k] for k in ("baseline", "sac") if k in s}
-    recs: dict[str, dict[int, list[float]]] = {}
-    suffix = _suffix(args)
-    base = rp._records(Path(args.sac_results) / f"eval_baseline{suffix}")
+    tables: dict[str, stats.SuccessTable] = {}
+    suffix = protocol_suffix(args.limit, args.repeats)
+    base = stats.read_records(Path(args.sac_results) / f"eval_baseline{suffix}" / "episodes.jsonl")
     if base:
-        recs["baseline"] = rp.per_object(base)
-    sac = [rp.per_object(r) for seed in s.get("seeds", []) if
-           (r := rp._records(Path(args.sac_results) / f"eval_sac_{s.get('tag', 'paper')}_seed{seed}{suffix}"))]
+        tables["baseline"] = stats.success_table(base)
+    sac = [r for seed in s.get("seeds", []) if (r := stats.read_records(
+        Path(args.sac_results) / f"eval_sac_{s.get('tag', 'paper')}_seed{seed}{suffix}" / "episodes.jsonl"))]
     if sac:
-        recs["sac"] = _merge(sac)
-    return rows, recs
+        tables["sac"] = stats.pool_seeds(sac)
+    return rows, tables
+
+
+def _json(path: Path) -> dict:
+    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def stage_summary(args: argparse.Namespace) -> dict:
-    """Write ``summary.json`` and ``table.md`` into ``--results`` and copy the small files there."""
+    """Write ``summary.json`` and ``table.md`` into ``--results`` and copy the small files there.
+
+    With ``--stage table`` the records are read from those copies instead and nothing is copied.
+    """
+    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files
+    from multifinger.atomic import atomic_write_json, atomic_write_text
+
     res = Path(args.results)
     res.mkdir(parents=True, exist_ok=True)
-    refs, ref_recs = reference_rows(args)
+    copy = args.stage != "table"
+    refs, ref_tables = reference_rows(args)
     out: dict = {"steps": args.steps, "seeds": args.seeds, "repeats": args.repeats, "limit": args.limit,
                  "planner": args.planner, "reference": refs, "variants": {}}
     for v in args.variants:
         algo, share = VARIANTS[v]
         entry: dict = {"algo": algo, "share_fingers": share, "runs": {}}
-        groups = []
+        runs = []
         for s in args.seeds:
             rd, ed = Path(args.runs) / v / f"seed{s}", eval_dir(args, v, s)
+            if not copy:
+                rd, ed = res / f"train_{v}_seed{s}", res / f"eval_{ed.name}"
             run: dict = {}
             if (rd / "summary.json").exists():
-                ts = json.loads((rd / "summary.json").read_text())
+                ts = _json(rd / "summary.json")
                 run.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
-                rp._copy_train(rd, res / f"train_{v}_seed{s}")
-            recs = rp._records(ed)
+                if copy:
+                    copy_files(rd, res / f"train_{v}_seed{s}", TRAIN_FILES)
+            recs = stats.read_records(ed / "episodes.jsonl")
             if recs:
-                es = json.loads((ed / "summary.json").read_text()) if (ed / "summary.json").exists() else {}
-                g = rp.per_object(recs)
-                groups.append(g)
-                run.update(episodes=len(recs), mean_success=float(np.mean([r["success"] for r in recs])),
-                           ci95_bootstrap_objects=rp.boot_mean_ci([g]), failure_reasons=es.get("failure_reasons"),
-                           eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"))
-                rp._copy(ed, res / f"eval_{ed.name}")
+                es = _json(ed / "summary.json")
+                runs.append(recs)
+                run.update(**stats.success_summary(recs), eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"))
+                if copy:
+                    copy_files(ed, res / f"eval_{ed.name}", EVAL_FILES)
             entry["runs"][str(s)] = run
-        if groups:
-            allrec = [x for g in groups for vals in g.values() for x in vals]
+        if runs:
+            pooled = stats.pool_seeds(runs)
             seed_means = [r["mean_success"] for r in entry["runs"].values() if "mean_success" in r]
             walls = [r["train_wall_s"] for r in entry["runs"].values() if "train_wall_s" in r]
-            entry["pooled"] = {"seeds_evaluated": len(groups), "episodes": len(allrec),
-                               "mean_success": float(np.mean(allrec)),
-                               "ci95_bootstrap_objects": rp.boot_mean_ci(groups),
-                               "seed_mean_std": [float(np.mean(seed_means)),
-                                                 float(np.std(seed_means, ddof=1)) if len(seed_means) > 1 else 0.0],
+            entry["pooled"] = {"seeds_evaluated": len(runs), "episodes": sum(map(len, runs)),
+                               "mean_success": stats.mean_success([r for rs in runs for r in rs]),
+                               "ci95_bootstrap_objects": stats.table_ci(pooled),
+                               "seed_mean_std": list(stats.seed_spread(seed_means)),
                                "train_wall_s_mean": float(np.mean(walls)) if walls else None}
-            for name, recs in ref_recs.items():  # paired over objects (same objects and episode seeds)
-                d, lo, hi = rp.boot_diff_ci(groups, recs)
-                entry["pooled"][f"minus_{name}"] = {"mean": d, "ci_lo": lo, "ci_hi": hi}
+            for name, table in ref_tables.items():  # paired over objects (same objects and episode seeds)
+                entry["pooled"][f"minus_{name}"] = dict(zip(("mean", "ci_lo", "ci_hi"),
+                                                            stats.paired_diff_ci(pooled, table)))
         out["variants"][v] = entry
-    rp._atomic_json(res / "summary.json", out)
+    atomic_write_json(res / "summary.json", out)
     table = render_table(out)
-    (res / "table.md").write_text(table)
+    atomic_write_text(res / "table.md", table)
     print(table)
     return out
-
-
-def _diff(p: dict, name: str) -> str:
-    d = p.get(f"minus_{name}")
-    return "—" if not d else f"{100 * d['mean']:+.1f} [{100 * d['ci_lo']:+.1f}, {100 * d['ci_hi']:+.1f}]"
 
 
 def render_table(s: dict) -> str:
@@ -212,13 +206,13 @@ def render_table(s: dict) -> str:
     ref = s.get("reference", {})
     if "baseline" in ref:
         b = ref["baseline"]
-        lines.append(f"| baseline synergy | — | {b['episodes']} | {rp._pct(b['mean_success'])} | "
-                     f"{rp._ci(b['ci95_bootstrap_objects'])} | | | — | — |")
+        lines.append(f"| baseline synergy | — | {b['episodes']} | {stats.fmt_pct(b['mean_success'])} | "
+                     f"{stats.fmt_ci(b['ci95_bootstrap_objects'])} | | | — | — |")
     if "sac" in ref:
         a = ref["sac"]
         lines.append(f"| SAC (single agent) | {a['seeds_evaluated']} | {a['episodes']} | "
-                     f"{rp._pct(a['mean_success'])} | "
-                     f"{rp._ci(a['ci95_bootstrap_objects'])} | | | | |")
+                     f"{stats.fmt_pct(a['mean_success'])} | "
+                     f"{stats.fmt_ci(a['ci95_bootstrap_objects'])} | | | | |")
     for v, e in s["variants"].items():
         p = e.get("pooled")
         walls = [r["train_wall_s"] for r in e["runs"].values() if "train_wall_s" in r]
@@ -226,16 +220,16 @@ def render_table(s: dict) -> str:
         wall = f"{np.mean(walls) / 60:.1f} min" if walls else "—"
         rate = f"{np.mean(rates):.1f}" if rates else "—"
         if p:
-            lines.append(f"| **{v}** | {p['seeds_evaluated']} | {p['episodes']} | **{rp._pct(p['mean_success'])}** "
-                         f"(seed mean ± sd {rp._pct(p['seed_mean_std'][0])} ± {rp._pct(p['seed_mean_std'][1])}) | "
-                         f"{rp._ci(p['ci95_bootstrap_objects'])} | {_diff(p, 'baseline')} | {_diff(p, 'sac')} | "
+            lines.append(f"| **{v}** | {p['seeds_evaluated']} | {p['episodes']} | **{stats.fmt_pct(p['mean_success'])}** "
+                         f"(seed mean ± sd {stats.fmt_pct(p['seed_mean_std'][0])} ± {stats.fmt_pct(p['seed_mean_std'][1])}) | "
+                         f"{stats.fmt_ci(p['ci95_bootstrap_objects'])} | {stats.fmt_diff(p.get('minus_baseline'))} | {stats.fmt_diff(p.get('minus_sac'))} | "
                          f"{wall} | {rate} |")
         else:
             lines.append(f"| {v} | — | — | not evaluated | | | | {wall} | {rate} |")
         for seed, r in e["runs"].items():
             if "mean_success" in r:
-                lines.append(f"| &nbsp;&nbsp;{v} seed {seed} | 1 | {r['episodes']} | {rp._pct(r['mean_success'])} | "
-                             f"{rp._ci(r['ci95_bootstrap_objects'])} | | | {r.get('train_wall_s', '—')} s | "
+                lines.append(f"| &nbsp;&nbsp;{v} seed {seed} | 1 | {r['episodes']} | {stats.fmt_pct(r['mean_success'])} | "
+                             f"{stats.fmt_ci(r['ci95_bootstrap_objects'])} | | | {r.get('train_wall_s', '—')} s | "
                              f"{r.get('train_steps_per_s', '—')} |")
     lines += ["", "MASAC: critics on the global state S and the joint action; ISAC: each agent's critic on its own "
               "observation and action. shared/unshared: one actor/critic for the four fingers, or one each.", ""]
@@ -246,7 +240,8 @@ def render_table(s: dict) -> str:
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments and run the chosen stages."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--stage", choices=["all", "train", "eval", "summary"], default="all")
+    p.add_argument("--stage", choices=["all", "train", "eval", "summary", "table"], default="all",
+                   help="table: summary.json and table.md from the copies in --results (nothing trained, evaluated or copied)")
     p.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
@@ -270,7 +265,7 @@ def main(argv: list[str] | None = None) -> None:
         stage_train(args)
     if args.stage in ("all", "eval"):
         stage_eval(args)
-    if args.stage in ("all", "eval", "summary"):
+    if args.stage in ("all", "eval", "summary", "table"):
         stage_summary(args)
     print(f"[ablate] done in {time.perf_counter() - t0:.0f} s")
 

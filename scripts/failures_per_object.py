@@ -1,4 +1,4 @@
-"""Failure reasons per test object for several evaluations of the same protocol (issue 5's analysis).
+"""Failure reasons per test object for several evaluations of the same protocol.
 
 Reads the per-episode records of each evaluation folder and writes one markdown file: success and the
 dominant failure per flatness tercile (the object's smallest extent), the overlap of the objects each
@@ -21,12 +21,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
 
-import reproduce_paper as rp  # noqa: E402  (reads an evaluation's records, cut lines and repeats dropped)
+from multifinger import stats  # noqa: E402
 
 SHORT = {"not_lifted": "not lifted", "dropped_before_target": "dropped", "outside_target": "outside",
-         "stuck_to_gripper": "stuck", "success": "success"}
+         "stuck_to_gripper": "stuck", "physics_divergence": "physics divergence", "physics_error": "physics divergence",
+         "success": "success"}
 
 
 def load(pairs: list[str]) -> dict[str, list[dict]]:
@@ -38,13 +38,13 @@ def load(pairs: list[str]) -> dict[str, list[dict]]:
             raise SystemExit(f"expected NAME=FOLDER, got {pair!r}")
         if not (Path(folder) / "episodes.jsonl").exists():
             raise SystemExit(f"{Path(folder) / 'episodes.jsonl'} does not exist (expected an evaluation folder for {name!r})")
-        out.setdefault(name, []).extend(rp._records(Path(folder)))
+        out.setdefault(name, []).extend(stats.read_records(Path(folder) / "episodes.jsonl"))
     return out
 
 
 def _reason(r: dict) -> str:
-    reason = r.get("reason") or "unknown"
-    return "physics divergence" if reason.startswith("physics_divergence") else SHORT.get(reason, reason)
+    reason = stats.failure_reason(r)
+    return SHORT.get(reason, reason)
 
 
 def report(recs: dict[str, list[dict]]) -> str:
@@ -54,10 +54,7 @@ def report(recs: dict[str, list[dict]]) -> str:
     names = list(recs)
     ids = sorted({r["object_id"] for rs in recs.values() for r in rs})
     flat = {i: get_entry(i).extents_m[2] for i in ids}  # smallest extent, m
-    per: dict[str, dict[int, list[dict]]] = {n: {i: [] for i in ids} for n in names}
-    for n in names:  # records grouped by object in one pass
-        for r in recs[n]:
-            per[n][r["object_id"]].append(r)
+    per = {n: {i: [] for i in ids} | stats.by_object(recs[n]) for n in names}  # every object, seen or not
     edges = np.quantile([flat[i] for i in ids], [1 / 3, 2 / 3])
     groups = {f"flat (smallest extent < {100 * edges[0]:.1f} cm)": [i for i in ids if flat[i] < edges[0]],
               "middle": [i for i in ids if edges[0] <= flat[i] < edges[1]],

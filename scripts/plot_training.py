@@ -11,45 +11,15 @@ Curves are smoothed with a moving average over ``--window`` episodes before the 
 from __future__ import annotations
 
 import argparse
-import csv
+import sys
 from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-def read_run(path: Path) -> dict[str, np.ndarray]:
-    """Columns of one ``train.csv`` as float arrays (blank cells → NaN)."""
-    with open(path) as fh:
-        rows = list(csv.DictReader(fh))
-    out = {}
-    for k in rows[0]:
-        try:
-            out[k] = np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
-        except ValueError:
-            continue
-    return out
-
-
-def smooth(y: np.ndarray, window: int) -> np.ndarray:
-    """Trailing moving average ignoring NaNs."""
-    out = np.full_like(y, np.nan)
-    for i in range(len(y)):
-        seg = y[max(0, i - window + 1): i + 1]
-        seg = seg[np.isfinite(seg)]
-        if len(seg):
-            out[i] = seg.mean()
-    return out
-
-
-def seed_stats(runs: list[dict[str, np.ndarray]], key: str, window: int, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std over seeds of a smoothed column, interpolated on the step ``grid``."""
-    ys = []
-    for r in runs:
-        y = smooth(r[key], window)
-        ok = np.isfinite(y)
-        ys.append(np.interp(grid, r["step"][ok], y[ok], left=np.nan, right=np.nan))
-    ys = np.array(ys)
-    return np.nanmean(ys, 0), np.nanstd(ys, 0)
+from multifinger import stats  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -60,6 +30,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--window", type=int, default=10, help="episodes in the moving average")
     p.add_argument("--title", default=None)
     args = p.parse_args(argv)
+    if args.window < 1:
+        p.error(f"--window must be >= 1 episode, got {args.window}")
 
     import matplotlib
 
@@ -69,7 +41,7 @@ def main(argv: list[str] | None = None) -> None:
     files = sorted(Path(args.runs).glob("seed*/train.csv"))
     if not files:
         raise SystemExit(f"no seed*/train.csv under {args.runs}")
-    runs = [read_run(f) for f in files]
+    runs = [stats.read_columns(f) for f in files]
     top = max(r["step"].max() for r in runs)
     grid = np.linspace(50, top, 200)
     panels = [("episode_reward", "a) Episode reward (Eq. 9, summed over 50 steps)"),
@@ -81,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
         if not all(key in r for r in runs):
             ax.set_visible(False)
             continue
-        m, s = seed_stats(runs, key, args.window, grid)
+        m, s = stats.curve_mean_std(runs, key, args.window, grid)
         ax.plot(grid, m, color="C0", lw=1.5, label=f"mean of {len(runs)} seeds")
         ax.fill_between(grid, m - s, m + s, color="C0", alpha=0.25, lw=0, label="± std")
         ax.set_title(title, fontsize=9)
@@ -90,8 +62,9 @@ def main(argv: list[str] | None = None) -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(args.title or f"SAC on SoftGrasp-v0 ({args.runs}; {args.window}-episode moving average)", fontsize=10)
     fig.tight_layout()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
+    from multifinger.atomic import atomic_write
+
+    atomic_write(args.out, lambda fh: fig.savefig(fh, format="png", dpi=120), binary=True)
     print(f"wrote {args.out} ({len(runs)} runs: {[str(f) for f in files]})")
 
 

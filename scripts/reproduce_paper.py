@@ -9,7 +9,8 @@
    and copy the small files (CSV logs, per-episode JSONL, summaries) into ``<results>/``.
 
     python scripts/reproduce_paper.py                      # everything, paper settings
-    python scripts/reproduce_paper.py --stage summary      # only re-tabulate what exists
+    python scripts/reproduce_paper.py --stage summary      # only re-tabulate what exists under --runs
+    python scripts/reproduce_paper.py --stage table        # re-tabulate the copies in --results (no runs needed)
     python scripts/reproduce_paper.py --tag dt02 --action-duration 0.2   # a variant (own folders)
 """
 
@@ -18,8 +19,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,13 +28,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from multifinger import stats  # noqa: E402
+
 PAPER = {"baseline": 0.432, "sac": 0.584}  # paper Sec. V / abstract
-
-
-def _atomic_json(path: Path, data: dict) -> None:
-    from multifinger.atomic import atomic_write_json
-
-    atomic_write_json(path, data)
 
 
 def _sha256(path: Path) -> str | None:
@@ -45,7 +40,7 @@ def _sha256(path: Path) -> str | None:
 # ------------------------------------------------------------------ 1. training
 def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> list[str]:
     """The ``multifinger train`` command line of one seed."""
-    cmd = [sys.executable, "-m", "multifinger.cli", "train", "--algo", "sac", "--seed", str(seed),
+    cmd = [sys.executable, "-m", "agents.cli", "train", "--algo", "sac", "--seed", str(seed),
            "--steps", str(args.steps), "--planner", args.planner, "--out", str(out), "--no-progress"]
     if args.action_duration is not None:
         cmd += ["--action-duration", str(args.action_duration)]
@@ -68,29 +63,9 @@ def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> l
     return cmd
 
 
-def run_jobs(jobs: list[tuple[str, list[str], Path]], parallel: int, poll_s: float = 5.0) -> None:
-    """Run ``(label, command, log file)`` jobs, ``parallel`` at a time; stop at the first failure."""
-    pending, running = list(jobs), []
-    while pending or running:
-        while pending and len(running) < parallel:
-            label, cmd, log = pending.pop(0)
-            log.parent.mkdir(parents=True, exist_ok=True)
-            fh = open(log, "a")
-            print(f"[train] {label}: start  log {log}\n        {' '.join(cmd)}", flush=True)
-            running.append((label, subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT), fh, log))
-        time.sleep(poll_s)
-        for item in list(running):
-            label, p, fh, log = item
-            if p.poll() is not None:
-                fh.close()
-                running.remove(item)
-                print(f"[train] {label}: exit {p.returncode}", flush=True)
-                if p.returncode != 0:
-                    raise SystemExit(f"training {label} failed; see {log}")
-
-
 def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
     """Train every seed that is not finished, ``--train-jobs`` processes at a time."""
+    from agents.recipes import run_jobs
     from agents.sac import CHECKPOINT_NAME, run_finished
 
     jobs = []
@@ -102,7 +77,7 @@ def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
         resume = (out / CHECKPOINT_NAME).exists()
         jobs.append((f"seed {s}" + (" (resume)" if resume else ""), train_cmd(args, s, out, resume),
                      Path(args.log_dir or run_dir / "logs") / f"sac_{args.tag}_seed{s}.log"))
-    run_jobs(jobs, args.train_jobs)
+    run_jobs(jobs, args.train_jobs, cwd=ROOT)
 
 
 # ------------------------------------------------------------------ 2. evaluation
@@ -126,7 +101,6 @@ def baseline_spec(args: argparse.Namespace):
 def sac_spec(args: argparse.Namespace, ckpt: Path):
     """One SAC seed's evaluation spec; the action duration follows the training run."""
     from agents.evaluation import EvalSpec
-
     from agents.learned import checkpoint_task_overrides
 
     overrides = checkpoint_task_overrides(ckpt)  # the run's own episode settings
@@ -139,8 +113,10 @@ def sac_spec(args: argparse.Namespace, ckpt: Path):
 
 
 def _eval_dir(args: argparse.Namespace, name: str) -> Path:
-    suffix = "" if args.limit is None and args.repeats == 5 else f"_l{args.limit}_r{args.repeats}"
-    return Path(args.runs) / "eval" / f"{name}{suffix}"
+    """Where the evaluation ``name`` of this protocol runs (``--runs``/eval/NAME[_lL_rR])."""
+    from agents.recipes import protocol_suffix
+
+    return Path(args.runs) / "eval" / f"{name}{protocol_suffix(args.limit, args.repeats)}"
 
 
 def stage_eval(args: argparse.Namespace, run_dir: Path) -> None:
@@ -156,159 +132,107 @@ def stage_eval(args: argparse.Namespace, run_dir: Path) -> None:
             continue
         jobs.append((f"sac_{args.tag}_seed{s}", sac_spec(args, ckpt)))
     if not args.skip_baseline:
-        jobs.append(("baseline" if args.action_duration is None else "baseline", baseline_spec(args)))
-    for name, spec in jobs:
+        jobs.append(("baseline", baseline_spec(args)))
+    for name, spec in jobs:  # a finished evaluation returns its summary unchanged
         out = _eval_dir(args, name)
-        if (out / "summary.json").exists() and json.loads((out / "summary.json").read_text()).get("spec_key") == spec.key() \
-                and json.loads((out / "summary.json").read_text())["episodes"] == _n_episodes(args):
-            print(f"[eval] {name}: done ({out})")
-            continue
         print(f"[eval] {name} → {out}", flush=True)
         s = evaluate(spec, out, workers=args.eval_workers, progress=not args.no_progress)
         print(f"[eval] {name}: success {100 * s['mean_success']:.1f}%  wall {s.get('wall_s')} s", flush=True)
 
 
-def _n_episodes(args: argparse.Namespace) -> int:
-    from multifinger.objects import load_split
-
-    n = len(load_split("test"))
-    return (n if args.limit is None else min(n, args.limit)) * args.repeats
-
-
 # ------------------------------------------------------------------ 3. summary
-def _records(out: Path) -> list[dict]:
-    p = out / "episodes.jsonl"
-    if not p.exists():
-        return []
-    out, seen = [], set()
-    for line in p.read_text().splitlines():
-        try:
-            r = json.loads(line)
-        except json.JSONDecodeError:  # a line cut by a crash
-            continue
-        key = (r["object_id"], r["repeat"])
-        if key not in seen:  # two processes on one folder can write an episode twice: keep the first
-            seen.add(key)
-            out.append(r)
-    return out
+def _sources(args: argparse.Namespace, run_dir: Path) -> tuple:
+    """``(eval folder of NAME, train folder of seed S)`` functions: the runs, or their copies in ``--results`` for ``--stage table``."""
+    res = Path(args.results)
+    if args.stage == "table":
+        return (lambda name: res / f"eval_{_eval_dir(args, name).name}"), (lambda s: res / f"train_{args.tag}_seed{s}")
+    return (lambda name: _eval_dir(args, name)), (lambda s: run_dir / f"seed{s}")
 
 
-def _reasons(records: list[dict]) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for r in records:
-        k = r["reason"].split(":")[0]
-        out[k] = out.get(k, 0) + 1
-    return dict(sorted(out.items()))
-
-
-def per_object(records: list[dict]) -> dict[int, list[float]]:
-    """object id → successes (0/1) over its episodes."""
-    d: dict[int, list[float]] = {}
-    for r in records:
-        d.setdefault(int(r["object_id"]), []).append(float(r["success"]))
-    return d
-
-
-def boot_mean_ci(groups: list[dict[int, list[float]]], n_boot: int = 10_000, seed: int = 0) -> tuple[float, float]:
-    """95 % CI of the mean success over the union of ``groups``, resampling objects (paired across groups)."""
-    ids = sorted(set().union(*[g.keys() for g in groups]))
-    m = np.array([np.mean([x for g in groups for x in g.get(i, [])]) for i in ids])
-    rng = np.random.default_rng(seed)
-    boot = m[rng.integers(0, len(m), (n_boot, len(m)))].mean(1)
-    lo, hi = np.quantile(boot, [0.025, 0.975])
-    return float(lo), float(hi)
-
-
-def boot_diff_ci(a: list[dict[int, list[float]]], b: dict[int, list[float]], n_boot: int = 10_000,
-                 seed: int = 0) -> tuple[float, float, float]:
-    """Mean and 95 % CI of success(a) − success(b), objects resampled together (paired design)."""
-    ids = sorted(set(b) & set().union(*[g.keys() for g in a]))
-    da = np.array([np.mean([x for g in a for x in g.get(i, [])]) for i in ids])
-    db = np.array([np.mean(b[i]) for i in ids])
-    d = da - db
-    rng = np.random.default_rng(seed)
-    boot = d[rng.integers(0, len(d), (n_boot, len(d)))].mean(1)
-    lo, hi = np.quantile(boot, [0.025, 0.975])
-    return float(d.mean()), float(lo), float(hi)
+def _json(path: Path) -> dict:
+    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
-    """Write ``summary.json`` and ``table.md`` into ``--results``, and copy the small files there."""
+    """Write ``summary.json`` and ``table.md`` into ``--results`` and copy the small files there.
+
+    With ``--stage table`` the records are read from those copies instead and nothing is copied.
+    """
+    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files, protocol_suffix
+    from multifinger.atomic import atomic_write_json, atomic_write_text
+
     res = Path(args.results)
     res.mkdir(parents=True, exist_ok=True)
-    base_dir = _eval_dir(args, "baseline")
-    base = _records(base_dir)
-    if not base and (args.repeats < 5 or args.limit is not None):
+    copy = args.stage != "table"
+    eval_src, train_src = _sources(args, run_dir)
+    base_dir = eval_src("baseline")
+    base = stats.read_records(base_dir / "episodes.jsonl")
+    screen = protocol_suffix(args.limit, args.repeats)
+    if not base and screen:
         # a screening run: the full baseline evaluation's first repetitions use the very same episode seeds
-        full = Path(args.runs) / "eval" / "baseline"
+        full = res / "eval_baseline" if args.stage == "table" else Path(args.runs) / "eval" / "baseline"
         ids = None
         if args.limit is not None:
             from multifinger.objects import load_split
 
             ids = {e.object_id for e in load_split("test")[: args.limit]}
-        base = [r for r in _records(full) if r["repeat"] < args.repeats and (ids is None or r["object_id"] in ids)]
+        base = [r for r in stats.read_records(full / "episodes.jsonl")
+                if r["repeat"] < args.repeats and (ids is None or r["object_id"] in ids)]
         if base:
             base_dir = full
-    sac_groups = []
+    base_table = stats.success_table(base)
+    sac_runs = []
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
-                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2, "kt_scale": args.kt_scale or 1.0, "phi_residual_rad": args.phi_residual, "paper": PAPER,
+                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2,
+                 "kt_scale": args.kt_scale or 1.0, "phi_residual_rad": args.phi_residual, "paper": PAPER,
                  "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
     if base:
-        bs = json.loads((base_dir / "summary.json").read_text()) if (base_dir / "summary.json").exists() else {}
-        out["baseline"] = {"episodes": len(base), "mean_success": float(np.mean([r["success"] for r in base])),
-                           "ci95_bootstrap_objects": boot_mean_ci([per_object(base)]),
-                           "failure_reasons": _reasons(base), "eval_wall_s": bs.get("wall_s"),
-                           "eval_workers": bs.get("workers")}
-        _copy(base_dir, res / f"eval_{base_dir.name}")
+        bs = _json(base_dir / "summary.json")
+        out["baseline"] = {**stats.success_summary(base), "eval_wall_s": bs.get("wall_s"), "eval_workers": bs.get("workers")}
+        if copy:
+            copy_files(base_dir, res / f"eval_{base_dir.name}", EVAL_FILES)
     for s in args.seeds:
-        rd = run_dir / f"seed{s}"
-        ed = _eval_dir(args, f"sac_{args.tag}_seed{s}")
-        recs = _records(ed)
+        rd, ed = train_src(s), eval_src(f"sac_{args.tag}_seed{s}")
+        recs = stats.read_records(ed / "episodes.jsonl")
         entry: dict = {}
         if (rd / "summary.json").exists():
-            ts = json.loads((rd / "summary.json").read_text())
+            ts = _json(rd / "summary.json")
             entry.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
-            _copy_train(rd, res / f"train_{args.tag}_seed{s}")
+            if copy:
+                copy_files(rd, res / f"train_{args.tag}_seed{s}", TRAIN_FILES)
         if recs:
-            es = json.loads((ed / "summary.json").read_text()) if (ed / "summary.json").exists() else {}
-            g = per_object(recs)
-            sac_groups.append(g)
-            entry.update(episodes=len(recs), mean_success=float(np.mean([r["success"] for r in recs])),
-                         ci95_bootstrap_objects=boot_mean_ci([g]), failure_reasons=_reasons(recs),
-                         eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"),
+            es = _json(ed / "summary.json")
+            sac_runs.append(recs)
+            entry.update(**stats.success_summary(recs), eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"),
                          mean_agent_steps=float(np.mean([r["agent_steps"] for r in recs])))
             if base:
-                entry["minus_baseline"] = dict(zip(("mean", "ci_lo", "ci_hi"), boot_diff_ci([g], per_object(base))))
-            _copy(ed, res / f"eval_{ed.name}")
+                entry["minus_baseline"] = _paired(stats.success_table(recs), base_table)
+            if copy:
+                copy_files(ed, res / f"eval_{ed.name}", EVAL_FILES)
         out["runs"][str(s)] = entry
-    if sac_groups:
-        allrec = [x for g in sac_groups for v in g.values() for x in v]
-        seed_means = [out["runs"][str(s)]["mean_success"] for s in args.seeds if "mean_success" in out["runs"][str(s)]]
-        out["sac"] = {"seeds_evaluated": len(sac_groups), "episodes": len(allrec), "mean_success": float(np.mean(allrec)),
-                      "seed_mean_std": [float(np.mean(seed_means)), float(np.std(seed_means, ddof=1)) if len(seed_means) > 1 else 0.0],
-                      "ci95_bootstrap_objects": boot_mean_ci(sac_groups)}
+    if sac_runs:
+        pooled = stats.pool_seeds(sac_runs)
+        seed_means = [e["mean_success"] for e in out["runs"].values() if "mean_success" in e]
+        out["sac"] = {"seeds_evaluated": len(sac_runs), "episodes": sum(map(len, sac_runs)),
+                      "mean_success": stats.mean_success([r for rs in sac_runs for r in rs]),
+                      "seed_mean_std": list(stats.seed_spread(seed_means)),
+                      "ci95_bootstrap_objects": stats.table_ci(pooled)}
         if base:
-            d, lo, hi = boot_diff_ci(sac_groups, per_object(base))
-            out["sac_minus_baseline"] = {"mean": d, "ci_lo": lo, "ci_hi": hi,
-                                         "target_met": bool(d >= 0.10 and lo > 0 and
-                                                            out["sac"]["ci95_bootstrap_objects"][0] >
-                                                            out["baseline"]["ci95_bootstrap_objects"][1])}
-    screen = "" if args.limit is None and args.repeats == 5 else f"_l{args.limit}_r{args.repeats}"
+            d = _paired(pooled, base_table)
+            out["sac_minus_baseline"] = {**d, "target_met": bool(d["mean"] >= 0.10 and d["ci_lo"] > 0 and
+                                                                 out["sac"]["ci95_bootstrap_objects"][0] >
+                                                                 out["baseline"]["ci95_bootstrap_objects"][1])}
     name = "summary.json" if args.tag == "paper" and not screen else f"summary_{args.tag}{screen}.json"
-    _atomic_json(res / name, out)
+    atomic_write_json(res / name, out)
     table = render_table(out)
-    (res / ("table.md" if args.tag == "paper" and not screen else f"table_{args.tag}{screen}.md")).write_text(table)
+    atomic_write_text(res / ("table.md" if args.tag == "paper" and not screen else f"table_{args.tag}{screen}.md"), table)
     print(table)
     return out
 
 
-def _pct(x: float | None) -> str:
-    return "—" if x is None else f"{100 * x:.1f}"
-
-
-def _ci(c) -> str:
-    return "—" if not c else f"[{100 * c[0]:.1f}, {100 * c[1]:.1f}]"
+def _paired(a, b) -> dict:
+    return dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(a, b)))
 
 
 def render_table(s: dict) -> str:
@@ -322,18 +246,18 @@ def render_table(s: dict) -> str:
              "|---|---|---|---|---|---|---|"]
     b = s.get("baseline")
     if b:
-        lines.append(f"| baseline synergy | {b['episodes']} | {_pct(b['mean_success'])} | {_ci(b['ci95_bootstrap_objects'])} | "
-                     f"{_pct(PAPER['baseline'])} | — | {b.get('eval_wall_s')} s ({b.get('eval_workers')} workers) |")
+        lines.append(f"| baseline synergy | {b['episodes']} | {stats.fmt_pct(b['mean_success'])} | {stats.fmt_ci(b['ci95_bootstrap_objects'])} | "
+                     f"{stats.fmt_pct(PAPER['baseline'])} | — | {b.get('eval_wall_s')} s ({b.get('eval_workers')} workers) |")
     for seed, e in s["runs"].items():
         if "mean_success" in e or "train_wall_s" in e:
-            lines.append(f"| SAC seed {seed} | {e.get('episodes', '—')} | {_pct(e.get('mean_success'))} | "
-                         f"{_ci(e.get('ci95_bootstrap_objects'))} | | {e.get('train_wall_s', '—')} s | "
+            lines.append(f"| SAC seed {seed} | {e.get('episodes', '—')} | {stats.fmt_pct(e.get('mean_success'))} | "
+                         f"{stats.fmt_ci(e.get('ci95_bootstrap_objects'))} | | {e.get('train_wall_s', '—')} s | "
                          f"{e.get('eval_wall_s', '—')} s ({e.get('eval_workers', '—')} workers) |")
     if "sac" in s:
         a = s["sac"]
-        lines.append(f"| **SAC, {a['seeds_evaluated']} seeds pooled** | {a['episodes']} | **{_pct(a['mean_success'])}** "
-                     f"(seed mean ± sd {_pct(a['seed_mean_std'][0])} ± {_pct(a['seed_mean_std'][1])}) | "
-                     f"{_ci(a['ci95_bootstrap_objects'])} | {_pct(PAPER['sac'])} | | |")
+        lines.append(f"| **SAC, {a['seeds_evaluated']} seeds pooled** | {a['episodes']} | **{stats.fmt_pct(a['mean_success'])}** "
+                     f"(seed mean ± sd {stats.fmt_pct(a['seed_mean_std'][0])} ± {stats.fmt_pct(a['seed_mean_std'][1])}) | "
+                     f"{stats.fmt_ci(a['ci95_bootstrap_objects'])} | {stats.fmt_pct(PAPER['sac'])} | | |")
     if "sac_minus_baseline" in s:
         d = s["sac_minus_baseline"]
         lines += ["", f"SAC − baseline: {100 * d['mean']:+.1f} points, paired 95 % CI [{100 * d['ci_lo']:+.1f}, "
@@ -346,25 +270,12 @@ def render_table(s: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _copy(src: Path, dst: Path) -> None:
-    dst.mkdir(parents=True, exist_ok=True)
-    for name in ("episodes.jsonl", "summary.json", "meta.json"):
-        if (src / name).exists():
-            shutil.copy2(src / name, dst / name)
-
-
-def _copy_train(src: Path, dst: Path) -> None:
-    dst.mkdir(parents=True, exist_ok=True)
-    for name in ("train.csv", "summary.json", "config.json", "events.csv"):
-        if (src / name).exists():
-            shutil.copy2(src / name, dst / name)
-
-
 # ------------------------------------------------------------------ main
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments and run the chosen stages."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--stage", choices=["all", "train", "eval", "summary"], default="all")
+    p.add_argument("--stage", choices=["all", "train", "eval", "summary", "table"], default="all",
+                   help="table: summary.json and table.md from the copies in --results (nothing trained, evaluated or copied)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
@@ -395,7 +306,7 @@ def main(argv: list[str] | None = None) -> None:
         stage_train(args, run_dir)
     if args.stage in ("all", "eval"):
         stage_eval(args, run_dir)
-    if args.stage in ("all", "summary", "eval"):
+    if args.stage in ("all", "summary", "eval", "table"):
         stage_summary(args, run_dir)
     print(f"[reproduce] done in {time.perf_counter() - t0:.0f} s")
 

@@ -29,3 +29,16 @@ def test_bad_arguments_are_named(tmp_path):
         fpo.load(["nofolder"])
     with pytest.raises(SystemExit, match="does not exist"):
         fpo.load([f"x={tmp_path / 'missing'}"])
+
+
+def test_folders_of_one_name_are_pooled_and_new_divergence_reason_is_named(tmp_path):
+    import json
+
+    for name, recs in (("s0", [{"object_id": 0, "repeat": 0, "seed": 1, "success": True, "reason": "success"}]),
+                       ("s1", [{"object_id": 0, "repeat": 0, "seed": 1, "success": False, "reason": "physics_error"}])):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    recs = fpo.load([f"sac={tmp_path / 's0'}", f"sac={tmp_path / 's1'}"])
+    assert len(recs["sac"]) == 2  # the same episode of two seeds: both kept
+    text = fpo.report(recs)
+    assert "- sac: 1 of 1" in text and "1/2 · physics divergence" in text

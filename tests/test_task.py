@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.evaluation import EvalSpec, bootstrap_ci, episode_seed, evaluate, summarise, wilson_ci
+from agents.evaluation import EvalSpec, episode_seed, evaluate, summarise
+from multifinger.stats import bootstrap_ci, wilson_ci
 from multifinger.task import PickPlaceTask, TaskConfig, grasp_to_wrist_yaw, judge_success, observation_names
 
 TARGET = (0.45, 0.20)
@@ -72,8 +73,8 @@ def test_bootstrap_ci_brackets_mean_and_shrinks():
 
 def test_summary_counts():
     spec = EvalSpec(policy="baseline")
-    recs = [{"object_id": o, "repeat": r, "success": (o + r) % 2 == 0, "reason": "success" if (o + r) % 2 == 0
-             else "not_lifted", "duration_s": 1.0} for o in range(4) for r in range(2)]
+    recs = [{"object_id": o, "repeat": r, "seed": 10 * o + r, "success": (o + r) % 2 == 0,
+             "reason": "success" if (o + r) % 2 == 0 else "not_lifted"} for o in range(4) for r in range(2)]
     s = summarise(recs, spec)
     assert s["episodes"] == 8 and s["mean_success"] == 0.5
     assert s["per_repeat_success"] == {"0": 0.5, "1": 0.5}
@@ -174,25 +175,25 @@ def test_residual_action_map_follows_the_synergy_clock():
         t.reset(300, seed=3)
         centre = t.scene.object_state().centre_m
         # hand-computed base: palm 8 cm above the centre, clipped to [11, 20] cm; XY = the object's centre
-        assert t.base_h_m == pytest.approx(min(max(centre[2] + 0.08, 0.11), 0.20))
+        assert t.action_map.base_h_m == pytest.approx(min(max(centre[2] + 0.08, 0.11), 0.20))
         assert t.wrist_xy == pytest.approx((centre[0], centre[1]), abs=1e-4)  # it settles on by microns
         a = np.array([1.0, -1.0, 1.0, -1.0, 0.5, 0.0])
         t.t = 0  # descend: fingers open whatever the action, h and φ moved by the residual
         h, phi, f = t.action_to_command(a)
-        assert h == pytest.approx(min(t.base_h_m + 0.03, 0.20))
-        assert phi == pytest.approx(t.base_yaw_rad - 0.3)
+        assert h == pytest.approx(min(t.action_map.base_h_m + 0.03, 0.20))
+        assert phi == pytest.approx(t.action_map.base_yaw_rad - 0.3)
         assert np.allclose(f, 0.0)
         t.t = r.descend_steps  # close: F = 0.2 ± 0.2; h and φ latched from the last descent step
         h, phi, f = t.action_to_command(-a)
         assert np.allclose(f, [0.0, 0.4, 0.1, 0.2])
-        assert (h, phi) == pytest.approx((min(t.base_h_m + 0.03, 0.20), t.base_yaw_rad - 0.3))
+        assert (h, phi) == pytest.approx((min(t.action_map.base_h_m + 0.03, 0.20), t.action_map.base_yaw_rad - 0.3))
         t.t = r.descend_steps + r.close_steps  # lift: h = top of the range regardless of a0
         h, phi, f = t.action_to_command(a)
-        assert h == pytest.approx(0.20) and phi == pytest.approx(t.base_yaw_rad - 0.3)
+        assert h == pytest.approx(0.20) and phi == pytest.approx(t.action_map.base_yaw_rad - 0.3)
         assert np.allclose(f, [0.4, 0.0, 0.3, 0.2])
         t.t = r.descend_steps - 1
         h0, phi0, f0 = t.action_to_command(np.zeros(6))  # a = 0 is the synergy
-        assert (h0, phi0) == pytest.approx((t.base_h_m, t.base_yaw_rad)) and np.allclose(f0, 0.0)
+        assert (h0, phi0) == pytest.approx((t.action_map.base_h_m, t.action_map.base_yaw_rad)) and np.allclose(f0, 0.0)
         t.t = r.descend_steps
         assert np.allclose(t.action_to_command(np.zeros(6))[2], 0.2)
         with pytest.raises(ValueError, match="absolute"):

@@ -150,15 +150,15 @@ def evaluate(weights=None, n_objects: int | None = None, seed: int = 1000, execu
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description="Evaluate GG-CNN grasps on TEST objects")
-    ap.add_argument("--weights", default=None)
-    ap.add_argument("--n-objects", type=int, default=None, help="first N test objects (default: all 100)")
-    ap.add_argument("--seed", type=int, default=1000)
-    ap.add_argument("--no-execute", action="store_true")
-    ap.add_argument("--precision", choices=["fp32", "bf16", "auto"], default="fp32",
-                    help="GG-CNN last-layer precision of the evaluated planner (both are timed regardless)")
-    ap.add_argument("--out", default=None, help="also write the JSON here")
-    a = ap.parse_args(argv)
+    """``python -m multifinger.vision.evaluate [options]``."""
+    from .options import add_evaluate_args, standalone_parser
+
+    ap = standalone_parser("evaluate", "Evaluate GG-CNN grasps on TEST objects", add_evaluate_args)
+    return main_from_args(ap.parse_args(argv))
+
+
+def main_from_args(a: argparse.Namespace) -> dict:
+    """Evaluate with the options of :func:`multifinger.vision.cli.add_evaluate_args`; print a table and one JSON line."""
     res = evaluate(a.weights, a.n_objects, a.seed, not a.no_execute, precision=a.precision)
     print(f"{'metric':40s} {'value':>12s}  target")
     print(f"{'(a) Cornell-style top-1 accuracy':40s} {res['cornell_accuracy']:12.3f}  >= 0.80")

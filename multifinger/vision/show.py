@@ -1,6 +1,6 @@
 """Figure like the paper's Fig. 4: depth crop, quality, angle and width maps with the top-5 grasps.
 
-``python -m multifinger.vision.show 10 /tmp/fig4.png`` (object id, output PNG).
+``python -m multifinger.vision.show --object 10 --out /tmp/fig4.png`` (also ``multifinger vision show``).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 
 from .evaluate import rect_polygon
 
-__all__ = ["show"]
+__all__ = ["main", "show"]
 
 
 def show(object_id: int, out_png: str, weights=None, seed: int = 1000, k: int = 5) -> str:
@@ -58,10 +58,20 @@ def show(object_id: int, out_png: str, weights=None, seed: int = 1000, k: int = 
     return out_png
 
 
+def main_from_args(a: argparse.Namespace) -> str:
+    """Draw the figure with the options of :func:`multifinger.vision.cli.add_show_args`."""
+    out = show(a.object, a.out, a.weights)
+    print(f"wrote {out}")
+    return out
+
+
+def main(argv=None) -> str:
+    """``python -m multifinger.vision.show --object ID --out PNG [--weights W]``."""
+    from .options import add_show_args, standalone_parser
+
+    ap = standalone_parser("show", "Fig.-4-style GG-CNN figure for one object", add_show_args)
+    return main_from_args(ap.parse_args(argv))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    ap = argparse.ArgumentParser(description="Fig.-4-style GG-CNN figure for one object")
-    ap.add_argument("object_id", type=int)
-    ap.add_argument("out_png")
-    ap.add_argument("--weights", default=None)
-    a = ap.parse_args()
-    print(show(a.object_id, a.out_png, a.weights))
+    main()

@@ -154,19 +154,17 @@ def train(
     return summary
 
 
-def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description="Train GG-CNN on simulated analytic grasp labels (CPU)")
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "weights" / "ggcnn_sim.pt"))
-    ap.add_argument("--n-images", type=int, default=1200)
-    ap.add_argument("--epochs", type=int, default=5)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--batch-size", type=int, default=8)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--arch", default="ggcnn", choices=["ggcnn", "ggcnn2"])
-    ap.add_argument("--cache-dir", default=None)
-    ap.add_argument("--threads", type=int, default=1)
-    a = ap.parse_args(argv)
+def main_from_args(a: argparse.Namespace) -> dict:
+    """Train with the options of :func:`multifinger.vision.cli.add_train_args`."""
     return train(a.out, a.n_images, a.epochs, a.seed, a.batch_size, a.lr, a.arch, a.cache_dir, threads=a.threads)
+
+
+def main(argv=None) -> dict:
+    """``python -m multifinger.vision.train [options]``."""
+    from .options import add_train_args, standalone_parser
+
+    ap = standalone_parser("train", "Train GG-CNN on simulated analytic grasp labels (CPU)", add_train_args)
+    return main_from_args(ap.parse_args(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,109 @@
+"""The grasp ceiling: the test protocol run with every variant of a documented grid of open-loop synergies.
+
+Every variant (:mod:`agents.variants`) is one action of the per-episode action map, and every variant runs
+the same protocol episodes (same objects, repetitions and seeds) with the evaluator, one resumable
+evaluation folder per variant.  The summary gives
+
+* the synergy (the baseline of Sec. V, ``a = 0``),
+* the best single fixed variant,
+* the ceiling: the share of episodes in which *some* variant succeeds — what a policy that picks the
+  grasp parameters per episode could reach at most within this grid,
+
+overall, with 95 % CIs bootstrapped over objects, and per object (``per_object.csv``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluation import EvalSpec, evaluate
+from agents.variants import DEFAULT_GRID, SYNERGY, GraspVariant
+from multifinger.atomic import atomic_write_json, atomic_write_text
+from multifinger.stats import bootstrap_ci, fmt_ci, fmt_pct, paired_diff_ci, read_records, success_table
+
+
+def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn") -> EvalSpec:
+    """The evaluation of one variant: the protocol with the per-episode action map."""
+    kw = {k: val for k, val in dataclasses.asdict(v).items() if k != "name"}
+    return EvalSpec(policy="grasp_variant", split=split, repeats=repeats, limit=limit, planner=planner,
+                    policy_kwargs=kw, task_overrides={"action_mode": "episode"})
+
+
+def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,
+                grid: tuple[GraspVariant, ...] = DEFAULT_GRID, progress: bool = True) -> dict:
+    """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files."""
+    names = [v.name for v in grid]
+    if len(set(names)) != len(names) or SYNERGY not in names:
+        raise ValueError(f"a grid needs unique variant names including {SYNERGY!r}, got {names}")
+    out = Path(out_dir)
+    for v in grid:
+        evaluate(variant_spec(v, split, repeats, limit), out / "variants" / v.name, workers=workers, progress=progress)
+    return summarise_ceiling(out, grid)
+
+
+def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFAULT_GRID) -> dict:
+    """summary.json, summary.md and per_object.csv of a finished ceiling run."""
+    out = Path(out_dir)
+    recs = {v.name: read_records(out / "variants" / v.name / "episodes.jsonl") for v in grid}
+    tables = {n: success_table(r) for n, r in recs.items()}
+    syn = tables[SYNERGY]
+    for n, t in tables.items():
+        if t.object_ids != syn.object_ids or t.columns != syn.columns or not np.array_equal(t.seeds, syn.seeds):
+            raise ValueError(f"variant {n} did not run the synergy's episodes (expected the same objects, repeats and seeds)")
+    stack = np.stack([tables[v.name].success for v in grid])  # variants × objects × repeats
+    if np.isnan(stack).any():
+        raise ValueError(f"{out} has unfinished variants: run the ceiling to the end first")
+    rows = {}
+    for v in grid:
+        t = tables[v.name]
+        d = None if v.name == SYNERGY else paired_diff_ci(t, syn)
+        rows[v.name] = {"describe": v.describe(), "mean_success": float(t.success.mean()),
+                        "ci95": list(bootstrap_ci(t.success)),
+                        "minus_synergy": None if d is None else {"mean": d[0], "ci_lo": d[1], "ci_hi": d[2]}}
+    best = max((v.name for v in grid), key=lambda n: rows[n]["mean_success"])
+    some = stack.max(axis=0)  # objects × repeats: did any variant succeed in this episode?
+    ceiling = {"mean_success": float(some.mean()), "ci95": list(bootstrap_ci(some))}
+    d = some.mean(axis=1) - stack[[v.name for v in grid].index(best)].mean(axis=1)
+    summary = {"episodes_per_variant": int(some.size), "objects": len(syn.object_ids), "repeats": int(some.shape[1]),
+               "synergy": rows[SYNERGY], "best_fixed": {"name": best, **rows[best]}, "ceiling": ceiling,
+               "ceiling_minus_best_fixed": float(d.mean()), "variants": rows}
+    atomic_write_json(out / "summary.json", summary)
+    _write_per_object(out / "per_object.csv", syn.object_ids, grid, stack, best)
+    atomic_write_text(out / "summary.md", _markdown(summary, grid))
+    return summary
+
+
+def _write_per_object(path: Path, object_ids, grid, stack: np.ndarray, best: str) -> None:
+    from multifinger.objects import get_entry
+
+    names = [v.name for v in grid]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["object_id", "smallest_extent_m", "synergy", "best_fixed", "ceiling"] + names)
+    for i, oid in enumerate(object_ids):
+        per = stack[:, i, :]  # variants × repeats
+        w.writerow([oid, round(min(get_entry(oid).extents_m), 4), per[names.index(SYNERGY)].mean(),
+                    per[names.index(best)].mean(), per.max(axis=0).mean()] + [float(x) for x in per.mean(axis=1)])
+    atomic_write_text(path, buf.getvalue())
+
+
+def _markdown(s: dict, grid) -> str:
+    lines = [f"Grasp ceiling: {s['objects']} objects × {s['repeats']} repetitions, the same episodes for every variant.",
+             "", "| variant | settings | success % | 95 % CI | − synergy (paired 95 % CI) |", "|---|---|---|---|---|"]
+    for v in grid:
+        r = s["variants"][v.name]
+        d = r["minus_synergy"]
+        diff = "—" if d is None else f"{100 * d['mean']:+.1f} [{100 * d['ci_lo']:+.1f}, {100 * d['ci_hi']:+.1f}]"
+        lines.append(f"| {v.name} | {r['describe']} | {fmt_pct(r['mean_success'])} | {fmt_ci(r['ci95'])} | {diff} |")
+    c = s["ceiling"]
+    lines += ["", f"- synergy: {fmt_pct(s['synergy']['mean_success'])} % {fmt_ci(s['synergy']['ci95'])}",
+              f"- best fixed variant: {s['best_fixed']['name']}, {fmt_pct(s['best_fixed']['mean_success'])} % "
+              f"{fmt_ci(s['best_fixed']['ci95'])}",
+              f"- ceiling (some variant succeeds): {fmt_pct(c['mean_success'])} % {fmt_ci(c['ci95'])}, "
+              f"{100 * s['ceiling_minus_best_fixed']:+.1f} points over the best fixed variant", ""]
+    return "\n".join(lines)

@@ -1,0 +1,96 @@
+"""Action maps (multifinger.actions) and the observation layout, against hand-computed values and the baseline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.evaluation import episode_seed, run_episode
+from agents.policy import make_policy
+from multifinger.actions import EpisodeMap, SynergyConfig, grasp_to_wrist_yaw
+from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig
+
+
+def _rec(task, policy, object_id):
+    r = run_episode(task, policy, object_id, 0, episode_seed(0, 0, object_id))
+    r.pop("duration_s")
+    r.pop("agent_steps")
+    return r
+
+
+def test_episode_action_zero_is_the_baseline_synergy():
+    """a = 0 in the per-episode map replays the synergy: the baseline's records, bit for bit."""
+    base_task, ep_task = PickPlaceTask(), PickPlaceTask(TaskConfig(action_mode="episode"))
+    baseline, zeros = make_policy("baseline"), make_policy("constant", action=[0.0] * 7)
+    for oid in (10, 30):  # one success, one drop in the committed baseline
+        assert _rec(ep_task, zeros, oid) == _rec(base_task, baseline, oid)
+    # a different action changes the episode (the map is not ignored)
+    other = make_policy("constant", action=[0.5, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    assert _rec(ep_task, other, 30) != _rec(base_task, baseline, 30)
+    for t in (base_task, ep_task):
+        t.scene.close()
+
+
+def test_episode_map_parameters_by_hand():
+    cfg = TaskConfig(action_mode="episode", synergy=SynergyConfig(close_command_rad=0.2, finger_reach_m=0.08,
+                                                                 close_time_s=1.0))
+    m = EpisodeMap(cfg)
+    grasp = type("G", (), {"yaw_rad": 1.0})()
+    task = type("T", (), {"grasps": [grasp]})()
+    a = m.validate([1.0, -1.0, 1.0, -1.0, 1.0, 0.5, 3.0])  # the last value is clipped to 1
+    yaw, syn, f = m.grasp_parameters(task, a)
+    assert yaw == pytest.approx(grasp_to_wrist_yaw(1.0) + math.pi / 4)
+    assert syn.finger_reach_m == pytest.approx(0.05) and syn.close_time_s == pytest.approx(2.0)
+    np.testing.assert_allclose(f, [0.0, 0.4, 0.3, 0.4])
+    _, syn, _ = m.grasp_parameters(task, m.validate([0, 1, -1, 0, 0, 0, 0]))
+    assert syn.finger_reach_m == pytest.approx(0.11) and syn.close_time_s == pytest.approx(0.5)
+    assert m.steps_per_episode() == 1 and m.dim == 7
+    with pytest.raises(ValueError, match=r"shape \(7,\)"):
+        m.validate(np.zeros(6))
+    with pytest.raises(ValueError, match="finite"):
+        m.validate([0, 0, 0, np.nan, 0, 0, 0])
+
+
+def test_episode_mode_is_one_agent_step():
+    task = PickPlaceTask(TaskConfig(action_mode="episode", planner="geometric"))
+    task.reset(10, seed=1)
+    _, _, term, trunc, info = task.step(np.zeros(7))
+    assert trunc and not term and info["step"] == 1 and task.should_freeze()
+    task.scene.close()
+
+
+def test_layout_blocks_by_name():
+    lay = ObservationLayout()
+    names = lay.names()
+    assert len(names) == len(set(names)) == lay.dim == 103
+    assert [names[i] for i in lay.finger_indices(2)] == [f"kappa_f2_s{j}" for j in range(10)] + \
+        [f"tau_f2_s{j}" for j in range(10)]
+    every = np.sort(np.concatenate([lay.shared_indices()] + [lay.finger_indices(i) for i in range(4)]))
+    np.testing.assert_array_equal(every, np.arange(lay.dim))
+    assert lay.index("grasp0_yaw") == 5 and lay.index("grasp4_q") == 22
+    full = ObservationLayout(kind="full")
+    assert full.dim == 110 and full.names()[-7:] == ["wrist_height"] + [f"grasp{k}_z" for k in range(5)] + ["episode_phase"]
+    with pytest.raises(ValueError, match="observation"):
+        ObservationLayout(kind="nope")
+    with pytest.raises(ValueError, match="observation"):
+        TaskConfig(observation="nope")
+
+
+def test_full_observation_values():
+    task = PickPlaceTask(TaskConfig(observation="full"))
+    obs, _ = task.reset(30, seed=2)
+    lay = task.layout
+    assert obs.shape == (110,)
+    pos, _ = task.scene.wrist_pose()
+    assert obs[lay.index("wrist_height")] == pytest.approx(pos[2], abs=1e-6)
+    assert obs[lay.index("wrist_height")] == pytest.approx(0.20, abs=0.01)  # waiting at the top of the range
+    for k, g in enumerate(task.grasps):
+        assert obs[lay.index(f"grasp{k}_z")] == pytest.approx(g.z_m, abs=1e-6)
+        assert 0.0 < g.z_m < 0.1  # a surface on a table-top object
+    assert obs[lay.index("episode_phase")] == 0.0
+    paper = PickPlaceTask(TaskConfig())
+    np.testing.assert_array_equal(paper.reset(30, seed=2)[0], obs[:103])  # "full" only appends
+    for t in (task, paper):
+        t.scene.close()

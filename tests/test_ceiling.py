@@ -1,0 +1,83 @@
+"""The grasp ceiling: variants as per-episode actions, and the summary against hand-computed values."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agents.ceiling import run_ceiling, summarise_ceiling
+from agents.variants import GraspVariant
+from agents.evaluation import EvalSpec, evaluate
+from multifinger.task import PickPlaceTask, TaskConfig
+
+
+class _Task:  # what GraspVariant.action reads: the action map and the planned grasps
+    def __init__(self, yaws):
+        self.config = TaskConfig(action_mode="episode")
+        from multifinger.actions import make_action_map
+
+        self.action_map = make_action_map(self.config)
+        self.grasps = [type("G", (), {"yaw_rad": y})() for y in yaws]
+
+
+def test_variant_actions_by_hand():
+    t = _Task([0.3, 0.3 + math.pi / 2 + 0.2])  # the second grasp's hand yaw is 0.2 rad beyond the first's
+    np.testing.assert_allclose(GraspVariant("synergy").action(t), np.zeros(7))
+    np.testing.assert_allclose(GraspVariant("x", close_command_rad=0.4, close_time_s=2.0).action(t),
+                               [0, 0, 1, 1, 1, 1, 1])
+    np.testing.assert_allclose(GraspVariant("x", finger_reach_m=0.05, commands=(0.4, 0.2, 0.0, 0.3)).action(t),
+                               [0, -1, 0, 1, 0, -1, 0.5], atol=1e-6)
+    np.testing.assert_allclose(GraspVariant("x", grasp=1).action(t)[0], 0.2 / (math.pi / 4), atol=1e-6)
+    np.testing.assert_allclose(GraspVariant("x", grasp=3).action(t)[0], 0.0)  # fewer grasps: the best one's yaw
+    with pytest.raises(ValueError, match="finger_reach_m = 0.2"):
+        GraspVariant("x", finger_reach_m=0.2).action(t)
+    with pytest.raises(ValueError, match="name"):
+        GraspVariant("a b")
+
+
+def _write(folder, successes, seeds):
+    folder.mkdir(parents=True)
+    with open(folder / "episodes.jsonl", "w") as fh:
+        for (oid, rep), s in successes.items():
+            fh.write(json.dumps({"object_id": oid, "repeat": rep, "seed": seeds[(oid, rep)], "success": s,
+                                 "reason": "success" if s else "not_lifted"}) + "\n")
+
+
+def test_summary_by_hand(tmp_path):
+    grid = (GraspVariant("synergy"), GraspVariant("F0.4", close_command_rad=0.4), GraspVariant("F0.3", close_command_rad=0.3))
+    eps = [(0, 0), (0, 1), (10, 0), (10, 1)]
+    seeds = {e: i for i, e in enumerate(eps)}
+    table = {"synergy": [1, 0, 0, 0], "F0.4": [0, 1, 1, 0], "F0.3": [1, 0, 0, 0]}
+    for name, s in table.items():
+        _write(tmp_path / "variants" / name, dict(zip(eps, map(bool, s))), seeds)
+    out = summarise_ceiling(tmp_path, grid)
+    assert out["synergy"]["mean_success"] == 0.25
+    assert out["best_fixed"]["name"] == "F0.4" and out["best_fixed"]["mean_success"] == 0.5
+    assert out["ceiling"]["mean_success"] == 0.75  # episodes (0,0), (0,1), (10,0); none succeeds on (10,1)
+    assert out["ceiling_minus_best_fixed"] == pytest.approx(0.25)
+    assert out["variants"]["F0.4"]["minus_synergy"]["mean"] == pytest.approx(0.25)
+    rows = (tmp_path / "per_object.csv").read_text().splitlines()
+    assert rows[0].startswith("object_id,smallest_extent_m,synergy,best_fixed,ceiling,synergy,F0.4,F0.3")
+    assert rows[1].split(",")[2:5] == ["0.5", "0.5", "1.0"] and rows[2].split(",")[2:5] == ["0.0", "0.5", "0.5"]
+    assert "best fixed variant: F0.4" in (tmp_path / "summary.md").read_text()
+    # a variant on other episodes is refused, never silently compared
+    _write(tmp_path / "other" / "variants" / "synergy", dict(zip(eps, [True] * 4)), seeds)
+    _write(tmp_path / "other" / "variants" / "F0.4", dict(zip(eps, [True] * 4)), {e: 99 for e in eps})
+    with pytest.raises(ValueError, match="episodes"):
+        summarise_ceiling(tmp_path / "other", grid[:2])
+
+
+def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
+    grid = (GraspVariant("synergy"), GraspVariant("F0.4_2s", close_command_rad=0.4, close_time_s=2.0))
+    s = run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False)
+    assert s["episodes_per_variant"] == 2
+    assert s["ceiling"]["mean_success"] >= max(r["mean_success"] for r in s["variants"].values())
+    evaluate(EvalSpec(policy="baseline", repeats=1, limit=2), tmp_path / "b", progress=False)
+
+    def strip(path):
+        return [{k: v for k, v in json.loads(line).items() if k != "agent_steps"} for line in path.read_text().splitlines()]
+
+    assert strip(tmp_path / "c" / "variants" / "synergy" / "episodes.jsonl") == strip(tmp_path / "b" / "episodes.jsonl")

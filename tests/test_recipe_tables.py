@@ -1,0 +1,40 @@
+"""The recipes' ``--stage table`` rebuilds the committed summaries and tables from the committed records."""
+
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import ablate_multiagent  # noqa: E402
+import reproduce_paper  # noqa: E402
+
+
+@pytest.fixture
+def results(tmp_path):
+    """A copy of results/sac and results/multiagent (the stage rewrites summary.json and table.md in place)."""
+    for name in ("sac", "multiagent"):
+        shutil.copytree(ROOT / "results" / name, tmp_path / name)
+    return tmp_path
+
+
+def test_sac_table_from_committed_records(results, capsys):
+    (results / "sac" / "summary.json").unlink()
+    (results / "sac" / "table.md").unlink()
+    reproduce_paper.main(["--stage", "table", "--results", str(results / "sac"), "--runs", str(results / "no-runs")])
+    for name in ("summary.json", "table.md"):
+        assert (results / "sac" / name).read_text() == (ROOT / "results" / "sac" / name).read_text(), name
+    assert not (results / "no-runs").exists()  # nothing was read from or written to a runs folder
+
+
+def test_multiagent_table_from_committed_records(results, capsys):
+    (results / "multiagent" / "summary.json").unlink()
+    (results / "multiagent" / "table.md").unlink()
+    ablate_multiagent.main(["--stage", "table", "--results", str(results / "multiagent"),
+                            "--sac-results", str(results / "sac"), "--runs", str(results / "no-runs")])
+    for name in ("summary.json", "table.md"):
+        assert (results / "multiagent" / name).read_text() == (ROOT / "results" / "multiagent" / name).read_text(), name
+    assert "-0.8 [-2.3, +0.7]" in (results / "multiagent" / "table.md").read_text()  # MASAC shared − SAC
