@@ -4,7 +4,9 @@ Each object of the split is run once per repetition, ``repeats`` repetitions wit
 (the paper: 100 test objects × 5).  Every finished episode is appended to ``episodes.jsonl`` at
 once (one JSON object a line, flushed and fsync'ed), so an interrupted evaluation resumes where it
 stopped; ``summary.json`` is written atomically at the end.  An ``--out`` folder that holds a
-*different* evaluation (other policy, split, seeds or settings) is refused, never mixed.
+*different* evaluation (other policy, split, seeds or settings) is refused, never mixed; the same
+evaluation with more repetitions or objects extends the folder, and each summary covers exactly the
+episodes its run asked for.
 
 Confidence intervals (:mod:`multifinger.stats`): the 95 % interval of the mean success is a percentile
 bootstrap over *objects* (each object's repetitions resampled together, 10,000 resamples, seeded), which
@@ -56,7 +58,24 @@ class EvalSpec:
 
     def key(self) -> str:
         """A stable hash of the spec."""
-        return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+        return _hash(dataclasses.asdict(self))
+
+    def episodes_key(self) -> str:
+        """A hash of what defines the episodes themselves — everything but ``repeats`` and ``limit``.
+
+        A folder holds the episodes of one such family; a later run with more repetitions or objects extends
+        it (repetition r, object o is the same episode whatever the run asked for), and each run's summary
+        covers exactly the episodes it asked for.
+        """
+        return _episodes_key(dataclasses.asdict(self))
+
+
+def _hash(d: dict) -> str:
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _episodes_key(spec: dict) -> str:
+    return _hash({k: v for k, v in spec.items() if k not in ("repeats", "limit")})
 
 
 def episode_seed(base_seed: int, repeat: int, object_id: int) -> int:
@@ -174,14 +193,13 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
     from multifinger.objects import load_split
 
     meta_path = out / "meta.json"
-    meta = {"spec": dataclasses.asdict(spec), "spec_key": spec.key()}
+    meta = {"spec": dataclasses.asdict(spec), "spec_key": spec.key(), "episodes_key": spec.episodes_key()}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        if old.get("spec_key") != spec.key():
+        if _episodes_key(old.get("spec", {})) != spec.episodes_key():
             raise ValueError(f"{out} holds a different evaluation (spec {old.get('spec')}); "
                              f"refusing to mix it with {meta['spec']}: choose another --out")
-    else:
-        atomic_write_json(meta_path, meta)
+    atomic_write_json(meta_path, meta)  # the latest run's spec (more repetitions or objects extend the folder)
     entries = load_split(spec.split)
     if spec.limit is not None:
         entries = entries[: spec.limit]

@@ -212,6 +212,7 @@ class PickPlaceTask:
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
         self.max_lift_m = 0.0
         self.frozen = False
+        self.transition: dict | None = None  # the one decision of a per-episode action map, for the record
         self.action_map = make_action_map(self.config)
         self.steps_per_episode = self.action_map.steps_per_episode()
 
@@ -232,7 +233,7 @@ class PickPlaceTask:
     def reset(self, object_id: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
         sc = self.scene
-        self.t, self.max_lift_m, self.frozen, self.grasps = 0, 0.0, False, []
+        self.t, self.max_lift_m, self.frozen, self.grasps, self.transition = 0, 0.0, False, [], None
         st = sc.reset(object_id, seed=seed)
         self.frame = sc.capture()
         self.grasps = list(self.planner.plan(self.frame, NUM_GRASPS))[:NUM_GRASPS]
@@ -258,8 +259,15 @@ class PickPlaceTask:
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply one normalised action through the action map; returns (obs, reward, terminated, truncated, info)."""
-        self.action_map.apply(self, self.action_map.validate(action))
+        a = self.action_map.validate(action)
+        if self.steps_per_episode == 1:  # a one-decision episode: keep the decision for the episode's record
+            self.transition = {"observation": [float(v) for v in self.observation()], "action": [float(v) for v in a]}
+        self.action_map.apply(self, a)
         self.t += 1
+        if self.transition is not None:  # what Eq. 9 needs, so any reward setting can be recomputed from the record
+            self.transition.update(tip_positions_m=self.scene.tip_positions().tolist(),
+                                   object_centre_m=self.scene.object_state().centre_m.tolist(),
+                                   lift_height_m=self.scene.lift_height_m())
         r = self.reward()
         truncated = self.t >= self.steps_per_episode
         return self.observation(), r, False, truncated, self.info()
@@ -326,7 +334,10 @@ class PickPlaceTask:
         ``grasp_phase`` runs until the action is frozen (a scripted synergy, or a policy stepping
         :meth:`step` until :meth:`should_freeze`).  A physics divergence anywhere — reset, grasp phase or
         place — ends the episode with reason :data:`PHYSICS_ERROR` (message in ``"error"``).  The record's
-        fields depend only on (config, object, seed, policy): the scene is rebuilt at every reset.
+        fields depend only on (config, object, seed, policy): the scene is rebuilt at every reset.  With a
+        one-step action map (``episode``) the record also holds the episode as one transition
+        (``"transition"``: the observation, the action, and the tips, object centre and lift that Eq. 9 is
+        computed from), so recorded episodes serve as prior data for any reward setting.
         """
         error = ""
         try:
@@ -341,9 +352,12 @@ class PickPlaceTask:
             pos = self.scene.object_state().position_m
             final = [float(v) for v in pos] if np.all(np.isfinite(pos)) else None
         # full float precision (JSON keeps every bit): equal records mean bit-equal physics, not just equal rounding
-        return {"object_id": int(object_id), "seed": int(seed), "success": bool(success), "reason": reason,
-                "error": error, "max_lift_m": float(self.max_lift_m), "final_object_position_m": final,
-                "agent_steps": int(self.t), "num_grasps": len(self.grasps), "sim_time_s": round(self.scene.sim_time_s, 3)}
+        rec = {"object_id": int(object_id), "seed": int(seed), "success": bool(success), "reason": reason,
+               "error": error, "max_lift_m": float(self.max_lift_m), "final_object_position_m": final,
+               "agent_steps": int(self.t), "num_grasps": len(self.grasps), "sim_time_s": round(self.scene.sim_time_s, 3)}
+        if self.transition is not None:  # per-episode action maps: the episode as one transition (prior data)
+            rec["transition"] = {"layout": self.layout.kind, **self.transition}
+        return rec
 
     def finish(self) -> tuple[bool, str, str]:
         """The end of a protocol episode: scripted place and judgement → (success, reason, error message).

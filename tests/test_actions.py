@@ -15,8 +15,8 @@ from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig
 
 def _rec(task, policy, object_id):
     r = run_episode(task, policy, object_id, 0, episode_seed(0, 0, object_id))
-    r.pop("duration_s")
-    r.pop("agent_steps")
+    for k in ("duration_s", "agent_steps", "transition"):
+        r.pop(k, None)
     return r
 
 
@@ -94,3 +94,28 @@ def test_full_observation_values():
     np.testing.assert_array_equal(paper.reset(30, seed=2)[0], obs[:103])  # "full" only appends
     for t in (task, paper):
         t.scene.close()
+
+
+def test_episode_record_holds_the_transition_and_its_reward():
+    """The record of a one-step episode is the env's transition: same observation, action and Eq. 9 reward."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+    from multifinger.reward import reward_terms
+
+    cfg = TaskConfig(action_mode="episode", observation="full")
+    action = np.array([0.2, -0.5, 1.0, 1.0, 0.5, 1.0, 0.5], np.float32)
+    rec = run_episode(PickPlaceTask(cfg), make_policy("constant", action=action.tolist()), 10, 0, 77)
+    tr = rec["transition"]
+    env = gym.make("multifinger/SoftGrasp-v0", mode="train", object_ids=[10], task_config=cfg)
+    obs, _ = env.reset(seed=0, options={"object_id": 10})
+    env.unwrapped.driver.task.reset(10, seed=77)  # the evaluator's scene seed for this episode
+    obs = env.unwrapped.driver.task.observation()
+    _, reward, _, trunc, _ = env.step(action)
+    assert trunc and tr["layout"] == "full"
+    np.testing.assert_array_equal(np.float32(tr["observation"]), obs)
+    np.testing.assert_array_equal(np.float32(tr["action"]), action)
+    recomputed = reward_terms(np.array(tr["tip_positions_m"]), np.array(tr["object_centre_m"]), tr["lift_height_m"],
+                              cfg.reward).total
+    assert recomputed == pytest.approx(reward, rel=1e-12)
+    env.close()

@@ -78,6 +78,7 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
     evaluate(EvalSpec(policy="baseline", repeats=1, limit=2), tmp_path / "b", progress=False)
 
     def strip(path):
-        return [{k: v for k, v in json.loads(line).items() if k != "agent_steps"} for line in path.read_text().splitlines()]
+        return [{k: v for k, v in json.loads(line).items() if k not in ("agent_steps", "transition")}
+                for line in path.read_text().splitlines()]
 
     assert strip(tmp_path / "c" / "variants" / "synergy" / "episodes.jsonl") == strip(tmp_path / "b" / "episodes.jsonl")

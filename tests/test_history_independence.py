@@ -197,3 +197,16 @@ def test_same_records_fresh_after_others_two_workers_and_killed(policy, tmp_path
     assert killed == two  # same records, none lost or counted twice, same order
     # the file itself: a 2-worker run writes byte for byte what the killed-and-resumed run wrote
     assert (tmp_path / "w2" / "episodes.jsonl").read_bytes() == (tmp_path / "killed" / "episodes.jsonl").read_bytes()
+
+
+def test_more_repetitions_extend_a_folder_with_the_same_episodes(tmp_path):
+    one = EvalSpec(policy="baseline", repeats=1, limit=2, planner="geometric")
+    two = EvalSpec(policy="baseline", repeats=2, limit=2, planner="geometric")
+    s1 = evaluate(one, tmp_path / "grown", progress=False)
+    s2 = evaluate(two, tmp_path / "grown", progress=False)
+    evaluate(two, tmp_path / "direct", progress=False)
+    assert (s1["episodes"], s2["episodes"]) == (2, 4)
+    assert _read(tmp_path / "grown" / "episodes.jsonl") == _read(tmp_path / "direct" / "episodes.jsonl")
+    assert evaluate(one, tmp_path / "grown", progress=False)["episodes"] == 2  # a summary of what was asked
+    with pytest.raises(ValueError, match="different evaluation"):
+        evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path / "grown", progress=False)
