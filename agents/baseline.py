@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.policy import Policy, check_settings, register_policy
+from agents.policy import Policy, check_settings
 from multifinger.task import PickPlaceTask, SynergyConfig
 
 
@@ -27,6 +27,3 @@ class BaselineSynergy(Policy):
     def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
         """Descend over the centre, close, lift to the top of the height range."""
         task.run_synergy(self.synergy)
-
-
-register_policy("baseline", lambda **kw: BaselineSynergy(**kw))

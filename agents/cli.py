@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
-import re
 import sys
 import traceback
 from pathlib import Path
@@ -49,42 +48,20 @@ def _evaluate(args: argparse.Namespace) -> None:
     _print_summary(summary)
 
 
-_KEYWORD_ERROR = re.compile(r"^([\w.<>]+)\(\) got (?:an unexpected|multiple values for) keyword argument '(\w+)'$")
-
-
 def build_policy(name: str, kwargs: dict):
-    """``agents.policy.make_policy(name, **kwargs)``; a keyword the policy does not take is a ValueError
-    naming it and the keywords the policy accepts."""
-    from agents.policy import make_policy
+    """``agents.registry.make_policy(name, **kwargs)``, with a keyword the policy's factory does not take refused as
+    a ValueError naming it and the keywords it accepts (a factory taking ``**kwargs`` checks its own)."""
+    from agents.registry import policy_factory
 
-    try:
-        return make_policy(name, **kwargs)
-    except TypeError as exc:
-        match = _KEYWORD_ERROR.match(str(exc))
-        if match is None or match.group(2) not in kwargs:
-            raise  # not a keyword the user passed: a bug, shown as such
-        accepted = _accepted_keywords(match.group(1), exc)
-        raise ValueError(f"policy {name!r} takes no keyword {match.group(2)!r} (from --policy-arg or --checkpoint)"
-                         + (f"; it accepts {', '.join(accepted)}" if accepted else "; it accepts none")) from None
-
-
-def _accepted_keywords(qualname: str, exc: TypeError) -> list[str]:
-    """The keyword parameters of the callable named ``qualname`` in ``exc``'s message, looked up where it was called."""
-    tb = exc.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    if tb is None:
-        return []
-    owner, *attrs = qualname.split(".")
-    obj = tb.tb_frame.f_locals.get(owner, tb.tb_frame.f_globals.get(owner))
-    for attr in attrs:
-        obj = getattr(obj, attr, None)
-    try:
-        params = inspect.signature(obj).parameters.values()
-    except (TypeError, ValueError):
-        return []
-    return [p.name for p in params
-            if p.name != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    factory = policy_factory(name)
+    params = inspect.signature(factory).parameters.values()
+    if not any(p.kind is p.VAR_KEYWORD for p in params):
+        accepted = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        unknown = sorted(set(kwargs) - set(accepted))
+        if unknown:
+            raise ValueError(f"policy {name!r} takes no keyword {unknown[0]!r} (from --policy-arg or --checkpoint)"
+                             + (f"; it accepts {', '.join(accepted)}" if accepted else "; it accepts none"))
+    return factory(**kwargs)
 
 
 def _print_summary(summary: dict) -> None:

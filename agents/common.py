@@ -6,7 +6,9 @@
 * :func:`save_checkpoint` / :func:`load_checkpoint` — atomic writes (temp file, then ``os.replace``)
   and loads that fail with a message naming the file and what did not match;
 * :func:`seed_everything`, :func:`rng_state`, :func:`set_rng_state` — Python, NumPy and torch RNGs;
-* :class:`TrainConfig` — the fields every trainer has (units and sources in the comments).
+* :class:`TrainConfig` — the fields every trainer has (units and sources in the comments), and
+  :func:`config_from_args`, which builds one from ``multifinger train``'s arguments and refuses a
+  setting the algorithm does not have.
 
 Only torch is imported at module level; TorchRL stays in the trainers (it takes seconds to import).
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import os
 import random
@@ -87,13 +90,19 @@ class ObsScale(nn.Module):
 
 
 def kt_scale_vector(obs_dim: int, kt_scale: float, n_segments: int = 10) -> list[float]:
-    """Per-slot factors of S (Eq. 7): ``kt_scale`` for every κ and τ slot, 1 for the others (wrist, grasps, phase)."""
-    from multifinger.task import NUM_FINGERS, NUM_GRASPS
+    """Per-slot factors of an observation: ``kt_scale`` for every κ and τ slot, 1 for the others.
 
-    n_head, n_kt = 3 + 4 * NUM_GRASPS, 2 * NUM_FINGERS * n_segments
-    if obs_dim < n_head + n_kt:
-        raise ValueError(f"observation of {obs_dim} slots is shorter than S's {n_head + n_kt}")
-    return [1.0] * n_head + [float(kt_scale)] * n_kt + [1.0] * (obs_dim - n_head - n_kt)
+    Every layout of :class:`multifinger.task.ObservationLayout` starts with S of Eq. 7 and appends its extras,
+    so the κ/τ slots are those of the ``paper`` layout whatever ``obs_dim`` is.
+    """
+    from multifinger.task import ObservationLayout
+
+    layout = ObservationLayout(n_segments)
+    if obs_dim < layout.dim:
+        raise ValueError(f"observation of {obs_dim} slots is shorter than S's {layout.dim}")
+    out = np.ones(obs_dim)
+    out[layout.kt_indices()] = float(kt_scale)
+    return out.tolist()
 
 
 def actor_body(obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), layer_norm: bool = True,
@@ -105,17 +114,51 @@ def actor_body(obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), lay
     return nn.Sequential(*layers)
 
 
+def tanh_normal_actor(body: nn.Module, obs_key, action_key, spec, loc_key="loc", scale_key="scale"):
+    """A TorchRL ``ProbabilisticActor``: ``body`` maps ``obs_key`` to (loc, scale) of a TanhNormal on [-1, 1]."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.modules import ProbabilisticActor, TanhNormal
+
+    return ProbabilisticActor(
+        TensorDictModule(body, in_keys=[obs_key], out_keys=[loc_key, scale_key]),
+        in_keys={"loc": loc_key, "scale": scale_key}, out_keys=[action_key], spec=spec, distribution_class=TanhNormal,
+        distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=False)
+
+
+def sac_loss(cfg: "TrainConfig", actor, qvalue, action_spec, **keys):
+    """TorchRL's ``SACLoss`` (twin Q, learned α from ``alpha_init``, TD(0) targets), its ``SoftUpdate`` and three Adams.
+
+    ``keys`` are the loss's tensordict keys (``set_keys``) for agents whose data are nested (multi-agent groups).
+    Returns ``(loss, updater, {"actor", "critic", "alpha": optimiser})``.
+    """
+    from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
+
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=cfg.alpha_init, fixed_alpha=False,
+                   action_spec=action_spec, target_entropy="auto" if cfg.target_entropy is None else cfg.target_entropy)
+    if keys:
+        loss.set_keys(**keys)
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+    optim = {"actor": torch.optim.Adam(list(loss.actor_network_params.flatten_keys().values()), lr=cfg.lr),
+             "critic": torch.optim.Adam(list(loss.qvalue_network_params.flatten_keys().values()), lr=cfg.lr),
+             "alpha": torch.optim.Adam([loss.log_alpha], lr=cfg.lr)}
+    return loss, SoftUpdate(loss, tau=cfg.tau), optim
+
+
+# TorchRL SACLoss output key -> train.csv column
+LOSS_COLUMNS = {"loss_actor": "actor_loss", "loss_qvalue": "qvalue_loss", "loss_alpha": "alpha_loss", "alpha": "alpha",
+                "entropy": "entropy"}
+
+
 # ------------------------------------------------------------------ action parameterisation
-GRASP0_YAW_SLOT, GRASP0_Q_SLOT = 5, 6  # observation_names(): grasp0_yaw, grasp0_q
-
-
 def residual_phi(action: np.ndarray, obs: np.ndarray, half_range_rad: float) -> np.ndarray:
     """Re-map a1 so that φ = (best grasp's wrist yaw) + a1 · half_range, clipped to Eq. 8's [0, π/2]."""
-    from multifinger.task import grasp_to_wrist_yaw
+    from multifinger.task import ObservationLayout, grasp_to_wrist_yaw
 
+    layout = ObservationLayout()
+    yaw, q = obs[layout.index("grasp0_yaw")], obs[layout.index("grasp0_q")]
     a = np.array(action, dtype=np.float32, copy=True)
-    if obs[GRASP0_Q_SLOT] > 0 or obs[GRASP0_YAW_SLOT] != 0:
-        phi0 = grasp_to_wrist_yaw(float(obs[GRASP0_YAW_SLOT]))
+    if q > 0 or yaw != 0:
+        phi0 = grasp_to_wrist_yaw(float(yaw))
     else:  # no grasp planned: the task keeps yaw 0
         phi0 = 0.0
     phi = float(np.clip(phi0 + float(np.clip(a[1], -1, 1)) * half_range_rad, 0.0, math.pi / 2))
@@ -131,7 +174,8 @@ _OWNED_TASK_FIELDS = {"planner": "planner", "max_steps": "episode_steps", "actio
 
 @dataclass
 class TrainConfig:
-    """Fields every trainer shares (subclasses add the algorithm's own)."""
+    """Fields every trainer shares: the paper's where it gives them, SB2 SAC's defaults otherwise
+    (subclasses add the algorithm's own)."""
 
     seed: int = 0
     total_steps: int = 20_000  # paper Sec. IV-B: "overall training conducted for 2×10^4 steps"
@@ -148,14 +192,33 @@ class TrainConfig:
     success_bonus: float = 0.0  # ours (TaskConfig.success_bonus): reward for a successful place; train_mode place/test
     task_overrides: dict = field(default_factory=dict)  # further TaskConfig settings, dotted keys for nested ones
     #   ({"scene.gripper.command_min_rad": 0.0}); they travel with the checkpoint into its evaluations
+    reward_w2_per_m: float | None = None  # ours: w2 of Eq. 9 per metre; None = RewardConfig's (1/m, the unit of
+    #                                       d_c is not stated in the paper); 100 would read w2 = 1 per cm
+    hidden: tuple[int, ...] = (64, 64)  # paper Sec. IV-B: two hidden layers of 64
+    layer_norm: bool = True  # paper Sec. IV-B: "layer normalized version of this policy" (SB2 LnMlpPolicy)
+    kt_scale: float = 1.0  # ours: κ, τ (1/m in S) multiplied by this before every net; 0.01 = 1/cm (no unit in paper)
+    lr: float = 3e-4  # SB2 SAC default learning_rate (all nets and the entropy coefficient)
+    gamma: float = 0.99  # SB2 SAC default gamma
+    buffer_size: int = 50_000  # SB2 SAC default buffer_size (transitions)
+    batch_size: int = 64  # SB2 SAC default batch_size
+    learning_starts: int = 100  # SB2 SAC default: uniform random actions and no updates before this step
+    train_freq: int = 1  # SB2 SAC default: update every env step
+    gradient_steps: int = 1  # SB2 SAC default: one gradient step per update
+    tau: float = 0.005  # SB2 SAC default soft target update coefficient
+    target_update_interval: int = 1  # SB2 SAC default: soft update after every gradient step
+    alpha_init: float = 0.1  # paper Sec. IV-B: entropy coefficient learned, initial value 0.1 (SB2 'auto_0.1')
+    target_entropy: float | None = None  # SB2 default 'auto' = −dim(A) (None here means auto; per agent in MASAC)
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of episode_steps)
-    save_buffer: bool = True  # ours: store the replay buffer in checkpoints (exact resume; ~20 MB)
-    num_threads: int = 1  # ours: torch threads (one core per run on the 2-core machine)
+    save_buffer: bool = True  # ours: store the replay buffer's filled part in checkpoints (exact resume)
+    num_threads: int = 1  # ours: torch threads (one core per run; one thread keeps a run bit-reproducible)
     progress: bool = True  # ours: tqdm bar with the live episode reward
 
     def __post_init__(self) -> None:
         if self.train_mode not in ("train", "place", "test"):
             raise ValueError(f"train_mode must be 'train', 'place' or 'test', got {self.train_mode!r}")
+        if self.checkpoint_every <= 0 or self.checkpoint_every % self.episode_steps:
+            raise ValueError(f"checkpoint_every ({self.checkpoint_every}) must be a positive multiple of episode_steps "
+                             f"({self.episode_steps}) so that checkpoints fall on episode ends")
         if self.success_bonus and self.train_mode == "train":
             raise ValueError(f"success_bonus={self.success_bonus} needs train_mode 'place' or 'test' (only those "
                              "episodes run the scripted place that decides success)")
@@ -168,14 +231,19 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         """A JSON-able copy."""
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
 
     def task_config(self, **kw):
-        """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields)."""
+        """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields), with Eq. 9's
+        w2 from ``reward_w2_per_m`` when it is set."""
+        from multifinger.config import apply_overrides
+        from multifinger.reward import RewardConfig
         from multifinger.task import TaskConfig
 
-        from multifinger.config import apply_overrides
-
+        if self.reward_w2_per_m is not None:
+            kw.setdefault("reward", RewardConfig(w2=self.reward_w2_per_m))
         base = TaskConfig(**{task: getattr(self, own) for task, own in _OWNED_TASK_FIELDS.items()}, **kw)
         return apply_overrides(base, self.task_overrides) if self.task_overrides else base
 
@@ -201,6 +269,42 @@ def config_from_dict(cls: type, data: dict) -> Any:
         raise ValueError(f"unknown {cls.__name__} fields {unknown}; known: {sorted(names)}")
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
     return cls(**kw)
+
+
+# Attributes of the ``multifinger train`` namespace that carry a setting (agents/train_cli.py), each with the
+# value it has when its flag is not given.  A flag is passed on only when given, so an algorithm without
+# that setting refuses it instead of recording a value it never reads.
+_ARG_UNSET: dict[str, Any] = {
+    "total_steps": None, "action_duration_s": None, "action_mode": None, "observe_phase": None, "train_mode": None,
+    "success_bonus": None, "actor_init_log_std": None, "actor_warmup_steps": None, "target_entropy": None,
+    "reward_scale": None, "reward_w2_per_m": None, "kt_scale": None, "phi_half_range_rad": None,
+    "checkpoint_every": None, "share_fingers": True, "full_observation": False,
+}
+
+
+def config_from_args(cls: type, args: Any, name: str, **fixed: Any) -> Any:
+    """A ``cls`` config from the ``multifinger train`` arguments (``fixed``: further fields).
+
+    A given flag whose setting ``cls`` does not have raises a ValueError naming it and the algorithm ``name``.
+    """
+    kw: dict[str, Any] = {"seed": args.seed, "planner": args.planner, **fixed}
+    for attr, unset in _ARG_UNSET.items():
+        v = getattr(args, attr, unset)
+        if v is not None and v != unset:
+            kw[attr] = v
+    if getattr(args, "task_set", None):
+        from multifinger.cli import parse_key_values
+
+        kw["task_overrides"] = parse_key_values(args.task_set, "--task-set")
+    if getattr(args, "no_save_buffer", False):
+        kw["save_buffer"] = False
+    if getattr(args, "no_progress", False):
+        kw["progress"] = False
+    names = {f.name for f in dataclasses.fields(cls)}
+    unused = [f"{k}={v!r}" for k, v in kw.items() if k not in names]
+    if unused:
+        raise ValueError(f"{name} does not use {', '.join(unused)}: not a setting of {cls.__name__}")
+    return config_from_dict(cls, kw)
 
 
 # ------------------------------------------------------------------ seeding
@@ -267,7 +371,8 @@ def _norm(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
 
-def load_state_checked(module: nn.Module | torch.optim.Optimizer, state: dict, what: str, path: str | os.PathLike) -> None:
+def load_state_checked(module: nn.Module | torch.optim.Optimizer, state: dict, what: str,
+                       path: str | os.PathLike) -> None:
     """``module.load_state_dict(state)`` with errors re-raised as :class:`CheckpointError` naming ``what``."""
     try:
         module.load_state_dict(state)
@@ -277,9 +382,13 @@ def load_state_checked(module: nn.Module | torch.optim.Optimizer, state: dict, w
 
 # ------------------------------------------------------------------ logging
 class RunLogger:
-    """Appends rows to ``<dir>/<name>.csv`` and the numeric fields to TensorBoard under ``<dir>/tb``."""
+    """Appends rows to ``<dir>/<name>.csv`` and the numeric fields to TensorBoard under ``<dir>/tb``.
 
-    def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True) -> None:
+    ``purge_step``: TensorBoard hides the events of earlier writers at this step and later (a resumed
+    run logs them again).
+    """
+
+    def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True, purge_step: int | None = None) -> None:
         self.dir = Path(run_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self._files: dict[str, tuple[Any, csv.DictWriter]] = {}
@@ -288,7 +397,7 @@ class RunLogger:
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.tb = SummaryWriter(str(self.dir / "tb"))
+            self.tb = SummaryWriter(str(self.dir / "tb"), purge_step=purge_step)
 
     def log(self, name: str, row: dict, step: int, fields: Iterable[str] | None = None) -> None:
         """Write one row to ``<name>.csv`` (header from ``fields`` or the first row) and to TensorBoard."""
@@ -327,19 +436,30 @@ class RunLogger:
 
 
 def truncate_csv(path: str | os.PathLike, max_step: int) -> None:
-    """Drop rows whose ``step`` exceeds ``max_step`` (after a resume from an earlier checkpoint)."""
+    """Keep the header and the complete rows whose ``step`` is at most ``max_step`` (after a resume from an
+    earlier checkpoint); a last row cut short by a killed process is dropped too."""
     path = Path(path)
     if not path.exists():
         return
     with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
+        text = fh.read()
+    text = text[:text.rfind("\n") + 1]  # "" or up to the last complete line
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:  # not even a complete header: the logger starts the file again
+        atomic_write(path, lambda fh: None)
         return
-    i = rows[0].index("step") if "step" in rows[0] else None
-    if i is None:
+    if "step" not in rows[0]:
         return
-    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[i])) <= max_step]
+    i = rows[0].index("step")
+    keep = [rows[0]] + [r for r in rows[1:] if len(r) == len(rows[0]) and _step_at_most(r[i], max_step)]
     atomic_write(path, lambda fh: csv.writer(fh).writerows(keep), newline="")
+
+
+def _step_at_most(value: str, max_step: int) -> bool:
+    try:
+        return int(float(value)) <= max_step
+    except ValueError:
+        return False
 
 
 def _fmt(v: Any) -> Any:

@@ -100,7 +100,7 @@ def _init_worker(spec_dict: dict) -> None:
         torch.set_num_threads(1)
     except ImportError:
         pass
-    from agents.policy import make_policy
+    from agents.registry import make_policy
     from multifinger.task import PickPlaceTask
 
     spec = EvalSpec(**spec_dict)
@@ -164,13 +164,13 @@ def _drop_partial_last_line(path: Path) -> None:
 
 def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True) -> dict:
     """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary."""
-    from agents.policy import policy_names
+    from agents.registry import policy_names
 
     if spec.policy not in policy_names():
         raise ValueError(f"unknown policy {spec.policy!r}; expected one of {policy_names()}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    from agents.policy import make_policy
+    from agents.registry import make_policy
     from multifinger.actions import make_action_map
 
     make_policy(spec.policy, **spec.policy_kwargs).check(make_action_map(_task_config(spec)))  # fail before any file

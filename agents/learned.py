@@ -2,26 +2,22 @@
 
 ``make_policy("sac", checkpoint=PATH)`` (what ``multifinger evaluate --policy sac --checkpoint PATH``
 does) builds an :class:`~agents.policy.ActionPolicy` whose action is the *deterministic* output of
-the actor, ``tanh(mean)`` of the squashed Gaussian (SB2's ``deterministic=True``).  Importing this
-module imports torch but not TorchRL.
+the actor, ``tanh(mean)`` of the squashed Gaussian (SB2's ``deterministic=True``).  It reads the
+``actor`` and ``meta`` entries that :func:`agents.trainer.train` writes into ``final.pt`` and
+``checkpoint.pt``.  Importing this module imports torch but not TorchRL.
 
-Hook for the multi-agent SACs: the names in :data:`LAZY_POLICIES` are reserved and resolved on
-first use by importing the named module and calling its ``load_policy(name, **kwargs)``, which
-must return an :class:`~agents.policy.ActionPolicy`.  ``agents/masac.py`` only has to define
-``load_policy``; until it exists, building ``masac``/``isac`` raises a clear error.
+The multi-agent SACs: :func:`masac_policy` and :func:`isac_policy` call ``agents.masac.load_policy``.
+The names are registered in :mod:`agents.registry`.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from agents.policy import ActionPolicy, Policy, register_policy
-
-LAZY_POLICIES = {"masac": "agents.masac", "isac": "agents.masac"}
+from agents.policy import ActionPolicy, Policy
 
 
 class SACPolicy(ActionPolicy):
@@ -64,28 +60,22 @@ def checkpoint_task_overrides(checkpoint: str | Path) -> dict:
     return task_overrides_from_config(data.get("config", {}))
 
 
-def _sac_factory(checkpoint: str | Path | None = None, **kwargs) -> Policy:
+def sac_policy(checkpoint: str | Path | None = None, deterministic: bool = True) -> Policy:
+    """``sac``: the actor of a SAC checkpoint (its mean action when ``deterministic``)."""
     if checkpoint is None:
         raise ValueError("policy 'sac' needs checkpoint=PATH (multifinger evaluate --checkpoint PATH)")
-    return SACPolicy(checkpoint, **kwargs)
+    return SACPolicy(checkpoint, deterministic=deterministic)
 
 
-def _lazy_factory(name: str, module: str):
-    def factory(**kwargs) -> Policy:
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            raise NotImplementedError(f"policy {name!r} is reserved for {module} (multi-agent SAC), "
-                                      f"which does not exist yet") from exc
-        if not hasattr(mod, "load_policy"):
-            raise NotImplementedError(f"{module} must define load_policy(name, **kwargs) to provide {name!r}")
-        return mod.load_policy(name, **kwargs)
+def masac_policy(checkpoint: str | Path | None = None, deterministic: bool = True) -> Policy:
+    """``masac``: the team of a MASAC checkpoint (:func:`agents.masac.load_policy`)."""
+    from agents.masac import load_policy
 
-    return factory
+    return load_policy("masac", checkpoint, deterministic=deterministic)
 
 
-register_policy("sac", _sac_factory)
-for _name, _module in LAZY_POLICIES.items():
-    register_policy(_name, _lazy_factory(_name, _module))
+def isac_policy(checkpoint: str | Path | None = None, deterministic: bool = True) -> Policy:
+    """``isac``: the team of an ISAC checkpoint (:func:`agents.masac.load_policy`)."""
+    from agents.masac import load_policy
+
+    return load_policy("isac", checkpoint, deterministic=deterministic)

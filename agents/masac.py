@@ -1,7 +1,9 @@
 """Multi-agent SAC on ``soft_grasp_v0`` (the wrist and each finger an agent), one readable file.
 
 Read it top to bottom: configuration → observation slots → env → networks → losses/optimisers →
-checkpoint helpers → the training loop → the evaluator's policy.  The env is the PettingZoo
+the algorithm (what a transition keeps, how the team acts, what it minimises) → entry points → the
+evaluator's policy.  Collection, updates, logging, checkpoints and exact resume are
+:func:`agents.trainer.train`'s, shared with single-agent SAC.  The env is the PettingZoo
 ``SoftGraspParallelEnv`` behind TorchRL's ``PettingZooWrapper`` with two groups, ``wrist`` (1 agent,
 action 2-D) and ``finger`` (4 agents, action 1-D each), and ``return_state=True`` so that every
 step also carries the whole S of Eq. 7 under ``"state"``.  Every agent receives the team reward.
@@ -20,33 +22,31 @@ Shared fingers get no agent id: a finger is told apart only by its own κ, τ ob
 
 Entropy: one learned α per group (two in all), each from 0.1, with the target entropy −dim(A_i)
 *per agent* (wrist −2, each finger −1: −6 summed over the team, SB2's "auto" for the 6-D action).
-Every other setting is :class:`agents.sac.SACConfig`'s — the SB2 defaults the paper kept.
+Every other setting is :class:`agents.common.TrainConfig`'s — the SB2 defaults the paper kept.
 """
 
 from __future__ import annotations
 
-import json
-import math
-import time
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import torch
 from torch import nn
 
-from agents.common import (CheckpointError, GaussianHead, ObsScale, RunLogger, config_from_dict, kt_scale_vector,
-                           load_checkpoint, load_state_checked, save_checkpoint)
+from agents import trainer
+from agents.common import (LOSS_COLUMNS, CheckpointError, GaussianHead, ObsScale, TrainConfig,
+                           config_from_args as _config_from_args, kt_scale_vector, load_checkpoint, load_state_checked,
+                           sac_loss, tanh_normal_actor)
 from agents.policy import ActionPolicy
-from agents.sac import (CHECKPOINT_NAME, FINAL_NAME, TRAIN_CSV, SACConfig, load_for_resume, make_buffer,
-                        restore_training_state, run_finished, start_run, training_state)
-from envs.soft_grasp_v0 import AGENTS, FINGERS, WRIST, SoftGraspParallelEnv
-from multifinger.task import observation_bounds
+from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
+from envs.soft_grasp_v0 import AGENTS, FINGERS, WRIST, SoftGraspParallelEnv, agent_indices
+from multifinger.task import ObservationLayout
 
-__all__ = ["MASACConfig", "ALGOS", "GROUPS", "observation_slots", "train", "load_policy", "MultiAgentPolicy",
-           "run_finished", "CHECKPOINT_NAME", "FINAL_NAME"]
+__all__ = ["MASACConfig", "MultiAgentSAC", "ALGOS", "GROUPS", "observation_slots", "make_env", "train",
+           "load_policy", "MultiAgentPolicy", "config_from_args", "main_from_args", "run_finished", "CHECKPOINT_NAME",
+           "FINAL_NAME"]
 
 CHECKPOINT_KIND = "masac"  # both algorithms; meta["algo"] says which
 ALGOS = ("masac", "isac")
@@ -55,8 +55,8 @@ GROUPS: dict[str, list[str]] = {"wrist": [WRIST], "finger": list(FINGERS)}  # To
 
 # ====================================================================== 1. configuration
 @dataclass
-class MASACConfig(SACConfig):
-    """SACConfig (the paper's and SB2's settings) plus the multi-agent choices."""
+class MASACConfig(TrainConfig):
+    """TrainConfig (the paper's and SB2's settings) plus the multi-agent choices."""
 
     algo: str = "masac"  # ours: "masac" (critics on S + joint action) or "isac" (own observation + own action)
     share_fingers: bool = True  # ours: one actor/critic for the four fingers (True) or one per finger
@@ -66,19 +66,14 @@ class MASACConfig(SACConfig):
         super().__post_init__()
         if self.algo not in ALGOS:
             raise ValueError(f"unknown multi-agent algorithm {self.algo!r}; expected one of {list(ALGOS)}")
-        if self.observe_phase:
-            raise ValueError("observe_phase is supported by single-agent SAC only, not by masac/isac (yet)")
-        if self.actor_warmup_steps:
-            raise ValueError("actor_warmup_steps is supported by single-agent SAC only, not by masac/isac (yet)")
+        if self.observe_phase:  # observation_slots() and the evaluator's policy know no phase slot
+            raise ValueError("observe_phase=True is supported by single-agent SAC only, not by masac/isac")
 
 
 # ====================================================================== 2. observation slots
 def observation_slots(n_segments: int = 10, full_observation: bool = False) -> dict[str, np.ndarray]:
-    """Index into S of each agent's observation, computed by ``SoftGraspParallelEnv._slots`` without a scene."""
-    stub = SimpleNamespace(full_observation=bool(full_observation), n_seg=int(n_segments),
-                           driver=SimpleNamespace(task=SimpleNamespace(obs_dim=len(observation_bounds(n_segments)[0]),
-                                                                       config=SimpleNamespace(observe_phase=False))))
-    return {a: SoftGraspParallelEnv._slots(stub, a) for a in AGENTS}
+    """Index into S of each agent's observation (:func:`envs.soft_grasp_v0.agent_indices`) without a scene."""
+    return agent_indices(ObservationLayout(n_segments), full_observation)
 
 
 # ====================================================================== 3. environment
@@ -100,7 +95,8 @@ def _strip_infos(env):
 
 
 def make_env(cfg: MASACConfig, seed: int, object_ids=None):
-    """The training env: SoftGraspParallelEnv (``cfg.train_mode``) → empty infos → ``PettingZooWrapper`` → ``InitTracker``."""
+    """The training env: SoftGraspParallelEnv (``cfg.train_mode``) → empty infos → ``PettingZooWrapper`` →
+    ``InitTracker``."""
     from torchrl.envs import InitTracker, TransformedEnv
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
@@ -131,7 +127,7 @@ def _obs_scale(slots: np.ndarray, n_segments: int, kt_scale: float) -> list[nn.M
     """[ObsScale] multiplying the κ/τ slots among ``slots`` (indices into S) by ``kt_scale``; [] when it is 1."""
     if kt_scale == 1.0:
         return []
-    full = np.asarray(kt_scale_vector(len(observation_bounds(n_segments)[0]), kt_scale))
+    full = np.asarray(kt_scale_vector(ObservationLayout(n_segments).dim, kt_scale, n_segments))
     return [ObsScale(full[slots].tolist())]
 
 
@@ -182,7 +178,6 @@ def _dims(env) -> dict[str, dict]:
 def make_actor_critic(cfg: MASACConfig, env, n_segments: int):
     """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (SACLoss twins it)."""
     from tensordict.nn import TensorDictModule
-    from torchrl.modules import ProbabilisticActor, TanhNormal
 
     dims = _dims(env)
     slots = observation_slots(n_segments, cfg.full_observation)
@@ -193,11 +188,8 @@ def make_actor_critic(cfg: MASACConfig, env, n_segments: int):
         share = cfg.share_fingers and g == "finger"
         body = actor_net(d["obs_dim"], d["act_dim"], d["n"], share, cfg.hidden, cfg.layer_norm,
                          _obs_scale(slots[d["agents"][0]], n_segments, cfg.kt_scale))
-        actors[g] = ProbabilisticActor(
-            TensorDictModule(body, in_keys=[(g, "observation")], out_keys=[(g, "loc"), (g, "scale")]),
-            in_keys={"loc": (g, "loc"), "scale": (g, "scale")}, out_keys=[(g, "action")],
-            spec=env.full_action_spec[g, "action"], distribution_class=TanhNormal,
-            distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=False)
+        actors[g] = tanh_normal_actor(body, (g, "observation"), (g, "action"), env.full_action_spec[g, "action"],
+                                      loc_key=(g, "loc"), scale_key=(g, "scale"))
         bodies[g] = body
         if cfg.algo == "masac":
             q = CentralQ(state_dim, joint_act, d["n"], share, cfg.hidden, cfg.layer_norm,
@@ -214,22 +206,14 @@ def make_actor_critic(cfg: MASACConfig, env, n_segments: int):
 # ====================================================================== 5. losses, target updates, optimisers
 def make_losses(cfg: MASACConfig, actors: dict, qvalues: dict, env):
     """Per group: ``SACLoss`` on the group's keys (twin Q, its own learned α), TD(0), ``SoftUpdate``, 3 Adams."""
-    from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
-
     losses, updaters, optim = {}, {}, {}
     for g in GROUPS:
-        loss = SACLoss(actors[g], qvalues[g], num_qvalue_nets=2, loss_function="l2", alpha_init=cfg.alpha_init,
-                       fixed_alpha=False, action_spec=env.full_action_spec,
-                       target_entropy="auto" if cfg.target_entropy is None else cfg.target_entropy)
         # per-agent keys; "auto" target entropy then is −dim(A_i) per agent (the group dim is a batch dim)
-        loss.set_keys(action=(g, "action"), state_action_value=(g, "state_action_value"), reward=(g, "reward"),
-                      done=(g, "done"), terminated=(g, "terminated"), priority=(g, "td_error"))
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
-        losses[g] = loss
-        updaters[g] = SoftUpdate(loss, tau=cfg.tau)
-        optim[f"{g}/actor"] = torch.optim.Adam(list(loss.actor_network_params.flatten_keys().values()), lr=cfg.lr)
-        optim[f"{g}/critic"] = torch.optim.Adam(list(loss.qvalue_network_params.flatten_keys().values()), lr=cfg.lr)
-        optim[f"{g}/alpha"] = torch.optim.Adam([loss.log_alpha], lr=cfg.lr)
+        losses[g], updaters[g], group_optim = sac_loss(
+            cfg, actors[g], qvalues[g], env.full_action_spec, action=(g, "action"),
+            state_action_value=(g, "state_action_value"), reward=(g, "reward"), done=(g, "done"),
+            terminated=(g, "terminated"), priority=(g, "td_error"))
+        optim.update({f"{g}/{k}": o for k, o in group_optim.items()})
     return losses, updaters, optim
 
 
@@ -242,13 +226,72 @@ def _keep_keys(algo: str) -> list:
     return keys
 
 
-# ====================================================================== 6. checkpoints
-def _meta(cfg: MASACConfig, dims: dict, n_segments: int) -> dict:
-    return {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "full_observation": cfg.full_observation,
-            "n_segments": n_segments, "hidden": list(cfg.hidden), "layer_norm": cfg.layer_norm,
-            "kt_scale": cfg.kt_scale, "groups": {g: d["agents"] for g, d in dims.items()},
-            "obs_dim": {g: d["obs_dim"] for g, d in dims.items()},
-            "act_dim": {g: d["act_dim"] for g, d in dims.items()}}
+# ====================================================================== 6. the algorithm
+class MultiAgentSAC(Algorithm):
+    """MASAC or ISAC (``cfg.algo``): one SAC per group, the team reward for every agent."""
+
+    kind = CHECKPOINT_KIND
+    # team totals (comparable with the SAC columns): losses summed over groups, the joint policy's entropy
+    # −log π(a|s) = the per-agent entropies summed over the five agents; then each group's own statistics
+    log_fields = ("actor_loss", "qvalue_loss", "alpha_loss", "entropy") + tuple(
+        f"{col}_{g}" for g in GROUPS for col in LOSS_COLUMNS.values())
+
+    def __init__(self, cfg: MASACConfig, object_ids=None) -> None:
+        self.cfg = cfg
+        self.name = cfg.algo
+        self.env, self.raw_env = make_env(cfg, cfg.seed, object_ids)
+        n_seg = self.raw_env.n_seg
+        self.dims = _dims(self.env)
+        self.actors, self.bodies, qvalues = make_actor_critic(cfg, self.env, n_seg)
+        self.losses, updaters, self.optimisers = make_losses(cfg, self.actors, qvalues, self.env)
+        self.target_updaters = list(updaters.values())
+        self.transition_keys = _keep_keys(cfg.algo)
+        self.reward_keys = [("next", g, "reward") for g in GROUPS]
+        self.meta = {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "full_observation": cfg.full_observation,
+                     "n_segments": n_seg, "hidden": list(cfg.hidden), "layer_norm": cfg.layer_norm,
+                     "kt_scale": cfg.kt_scale, "groups": {g: d["agents"] for g, d in self.dims.items()},
+                     "obs_dim": {g: d["obs_dim"] for g, d in self.dims.items()},
+                     "act_dim": {g: d["act_dim"] for g, d in self.dims.items()}}
+
+    def env_rng(self) -> np.random.Generator:
+        """The PettingZoo env's generator (seeded by ``reset(seed=...)``)."""
+        return self.raw_env._rng
+
+    def act(self, td):
+        """Every group's policy sample."""
+        for actor in self.actors.values():
+            td = actor(td)
+        return td
+
+    def loss(self, batch, step: int):
+        """Both groups' three losses, summed (their graphs are independent)."""
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        if self.cfg.algo == "masac":  # the joint next action a' ~ π(S') that every central critic's target needs
+            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                self.act(batch["next"])
+        out = {g: loss(batch) for g, loss in self.losses.items()}
+        total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out.values())
+        per = {f"{col}_{g}": float(out[g][k].detach()) for g in GROUPS for k, col in LOSS_COLUMNS.items()}
+        team = {col: sum(per[f"{col}_{g}"] for g in GROUPS) for col in ("actor_loss", "qvalue_loss", "alpha_loss")}
+        team["entropy"] = sum(self.dims[g]["n"] * per[f"entropy_{g}"] for g in GROUPS)
+        return total, {**team, **per}
+
+    def state_dict(self) -> dict:
+        """``actors``: each group's policy body (the evaluator's); ``losses``: actors, critics, targets, log α."""
+        return {"actors": {g: b.state_dict() for g, b in self.bodies.items()},
+                "losses": {g: l.state_dict() for g, l in self.losses.items()}}
+
+    def load_state_dict(self, data: dict, path: Path) -> None:
+        """Load every group's loss module (the acting actors share their parameters)."""
+        for g, loss in self.losses.items():
+            load_state_checked(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", path)
+
+
+# ====================================================================== 7. entry points
+def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
+    """Train (or resume) MASAC/ISAC into ``out_dir`` with :func:`agents.trainer.train`; returns its summary."""
+    return trainer.train(cfg, MultiAgentSAC, out_dir, resume, object_ids=object_ids)
 
 
 def load_actors(path: str | Path) -> tuple[dict[str, nn.Module], dict]:
@@ -266,164 +309,15 @@ def load_actors(path: str | Path) -> tuple[dict[str, nn.Module], dict]:
     return bodies, data
 
 
-# ====================================================================== 7. training
-def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
-    """Train (or resume) MASAC/ISAC into ``out_dir``; returns a summary dict (also written to ``summary.json``).
-
-    ``resume=True`` continues from ``out_dir/checkpoint.pt`` (an error if it is missing), a path
-    continues from that file; ``resume=False`` refuses a folder that already holds a checkpoint.
-    """
-    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
-    out, ckpt_path = start_run(cfg, out_dir, resume)
-
-    # ---- build everything (a resume rebuilds the same objects, then overwrites their state)
-    env, raw = make_env(cfg, cfg.seed, object_ids)
-    n_seg = raw.n_seg
-    dims = _dims(env)
-    actors, bodies, qvalues = make_actor_critic(cfg, env, n_seg)
-    losses, updaters, optim = make_losses(cfg, actors, qvalues, env)
-    rb = make_buffer(cfg)
-    meta = _meta(cfg, dims, n_seg)
-    keep = _keep_keys(cfg.algo)
-    step, episode, wall_before = 0, 0, 0.0
-
-    if resume:
-        src = ckpt_path if resume is True else Path(resume)
-        data = load_for_resume(src, CHECKPOINT_KIND, meta, cfg)
-        for g, loss in losses.items():
-            load_state_checked(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", src)
-        step, episode, wall_before = restore_training_state(data, src, optim, rb, raw._rng, out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-    logger = RunLogger(out)
-    t0 = time.perf_counter()
-
-    def wall() -> float:
-        return wall_before + time.perf_counter() - t0
-
-    def checkpoint(path: Path, with_buffer: bool) -> None:
-        save_checkpoint(path, {
-            **training_state(CHECKPOINT_KIND, meta, cfg, step, episode, wall(), optim, rb, with_buffer, raw._rng),
-            "actors": {g: b.state_dict() for g, b in bodies.items()},
-            "losses": {g: l.state_dict() for g, l in losses.items()}})
-
-    bar = None
-    if cfg.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.total_steps, initial=step, desc=f"{cfg.algo} seed {cfg.seed}", unit="step",
-                   smoothing=0.05)
-
-    # ---- the loop: act → step → store → learn → (episode end: log, checkpoint, reset)
-    stat_names = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
-    next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    td = env.reset()
-    ep_reward, ep_len, ep_stats = 0.0, 0, []
-    while step < cfg.total_steps:
-        if step < cfg.learning_starts:  # SB2: uniform random actions before learning starts
-            for g, d in dims.items():
-                td[g, "action"] = torch.rand(d["n"], d["act_dim"]) * 2.0 - 1.0
-        else:
-            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                for actor in actors.values():
-                    td = actor(td)
-        td = env.step(td)
-        step += 1
-        ep_len += 1
-        ep_reward += float(td["next", "wrist", "reward"][0])  # the team reward (every agent gets the same)
-        tr = td.select(*keep).clone()
-        if cfg.reward_scale != 1.0:
-            for g in GROUPS:
-                tr["next", g, "reward"] = tr["next", g, "reward"] * cfg.reward_scale
-        rb.add(tr)
-
-        if step >= cfg.learning_starts and step % cfg.train_freq == 0 and len(rb) >= cfg.batch_size:
-            for k in range(cfg.gradient_steps):
-                batch = rb.sample()
-                if cfg.algo == "masac":  # the joint next action a' ~ π(S') that every central critic's target needs
-                    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                        for actor in actors.values():
-                            actor(batch["next"])
-                out_td = {g: loss(batch) for g, loss in losses.items()}
-                total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out_td.values())
-                for o in optim.values():
-                    o.zero_grad(set_to_none=True)
-                total.backward()  # the groups' graphs and each loss's three terms are independent
-                for o in optim.values():
-                    o.step()
-                if (step + k) % cfg.target_update_interval == 0:
-                    for u in updaters.values():
-                        u.step()
-                ep_stats.append([float(out_td[g][s].detach()) for g in GROUPS for s in stat_names])
-        if bar is not None:
-            bar.update(1)
-            if step % 10 == 0:
-                bar.set_postfix(ep=episode, ep_reward=f"{ep_reward:.0f}", refresh=False)
-
-        done = bool(td["next", "done"])
-        td = step_mdp(td)
-        if done:
-            info = raw.driver.last_info
-            m = np.mean(ep_stats, axis=0) if ep_stats else np.full(len(GROUPS) * len(stat_names), math.nan)
-            per = {g: dict(zip(stat_names, m[i * len(stat_names):(i + 1) * len(stat_names)]))
-                   for i, g in enumerate(GROUPS)}
-            row = {"step": step, "episode": episode, "episode_reward": ep_reward, "episode_length": ep_len,
-                   "success": info.get("success", "") if raw.driver.mode != "train" else "",
-                   "max_lift_m": float(info.get("max_lift_m", math.nan)),
-                   "lifted": int(float(info.get("max_lift_m", 0.0)) >= 0.03),
-                   "object_id": info.get("object_id", -1),
-                   # team totals (comparable with the SAC columns): losses summed over groups, the joint
-                   # policy's entropy −log π(a|s) = the per-agent entropies summed over the five agents
-                   "actor_loss": sum(p["loss_actor"] for p in per.values()),
-                   "qvalue_loss": sum(p["loss_qvalue"] for p in per.values()),
-                   "alpha_loss": sum(p["loss_alpha"] for p in per.values()),
-                   "entropy": sum(dims[g]["n"] * p["entropy"] for g, p in per.items())}
-            for g, p in per.items():
-                row.update({f"actor_loss_{g}": p["loss_actor"], f"qvalue_loss_{g}": p["loss_qvalue"],
-                            f"alpha_loss_{g}": p["loss_alpha"], f"alpha_{g}": p["alpha"],
-                            f"entropy_{g}": p["entropy"]})
-            row["wall_s"] = wall()
-            logger.log(TRAIN_CSV, row, step)
-            episode += 1
-            if bar is not None:
-                bar.set_postfix(ep=episode, last_ep_reward=f"{ep_reward:.0f}", lifted=row["lifted"])
-            ep_reward, ep_len, ep_stats = 0.0, 0, []
-            if step >= next_ckpt or step >= cfg.total_steps:
-                checkpoint(ckpt_path, cfg.save_buffer)
-                next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-            td = env.reset()
-    if bar is not None:
-        bar.close()
-    checkpoint(out / FINAL_NAME, with_buffer=False)
-    logger.close()
-    env.close()
-    summary = {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "seed": cfg.seed, "steps": step,
-               "episodes": episode, "wall_s": round(wall(), 1),
-               "steps_per_s": round(step / wall(), 2) if wall() > 0 else None,
-               "final_checkpoint": str(out / FINAL_NAME), "config": cfg.to_dict()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
-
-
 def config_from_args(args) -> MASACConfig:
-    """A :class:`MASACConfig` from the ``multifinger train --algo masac|isac`` arguments."""
-    from agents.sac import config_from_args as sac_config
-
-    base = asdict(sac_config(args))
-    base.update(algo=args.algo, share_fingers=bool(getattr(args, "share_fingers", True)),
-                full_observation=bool(getattr(args, "full_observation", False)))
-    return config_from_dict(MASACConfig, base)
+    """A :class:`MASACConfig` from the ``multifinger train --algo masac|isac`` arguments (a flag of single-agent
+    SAC only is refused)."""
+    return _config_from_args(MASACConfig, args, args.algo, algo=args.algo)
 
 
 def main_from_args(args) -> None:
     """Entry point of ``multifinger train --algo masac|isac``."""
-    try:
-        cfg = config_from_args(args)
-    except ValueError as exc:  # a bad flag combination or setting: one line naming it
-        raise SystemExit(f"multifinger train: {exc}") from None
-    summary = train(cfg, args.out, resume=bool(args.resume))
-    print(json.dumps({k: v for k, v in summary.items() if k != "config"}))
+    trainer.main(args, config_from_args, train)
 
 
 # ====================================================================== 8. the evaluator's policy

@@ -1,4 +1,4 @@
-"""The policy interface of the test protocol, and the registry that builds policies by name.
+"""The policy interface of the test protocol (the registry that builds policies by name: :mod:`agents.registry`).
 
 A policy runs the *grasp phase* of an episode on a :class:`~multifinger.task.PickPlaceTask`; the
 evaluator then runs the shared scripted place and judges success.  Two kinds exist:
@@ -12,9 +12,6 @@ evaluator then runs the shared scripted place and judges success.  Two kinds exi
 from __future__ import annotations
 
 import dataclasses
-import importlib
-from typing import Callable
-
 import numpy as np
 
 from multifinger.task import PickPlaceTask
@@ -91,41 +88,3 @@ class ConstantPolicy(ActionPolicy):
     def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """The fixed action."""
         return self.action.copy()
-
-
-_REGISTRY: dict[str, Callable[..., Policy]] = {}
-
-
-def register_policy(name: str, factory: Callable[..., Policy]) -> None:
-    """Make ``factory(**kwargs)`` available to the evaluator as ``name``."""
-    _REGISTRY[name] = factory
-
-
-def policy_names() -> list[str]:
-    """Names the evaluator accepts."""
-    _load_builtin()
-    return sorted(_REGISTRY)
-
-
-def make_policy(name: str, **kwargs) -> Policy:
-    """Build the policy ``name``; unknown names raise with the list of valid ones."""
-    _load_builtin()
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown policy {name!r}; expected one of {sorted(_REGISTRY)}")
-    return _REGISTRY[name](**kwargs)
-
-
-def _load_builtin() -> None:
-    if "baseline" in _REGISTRY:
-        return
-    from agents import baseline  # noqa: F401  (registers itself)
-    from agents.variants import GraspVariantPolicy
-
-    register_policy("random", lambda: RandomPolicy())
-    register_policy("grasp_variant", lambda **kw: GraspVariantPolicy(**kw))
-    register_policy("constant", lambda **kw: ConstantPolicy(**kw))
-    try:
-        importlib.import_module("agents.learned")  # registers sac/masac/isac loaders (needs torch)
-    except ModuleNotFoundError as exc:  # learned policies are optional until their module exists
-        if exc.name != "agents.learned":
-            raise

@@ -1,13 +1,16 @@
 """PettingZoo parallel env: the wrist and each finger are cooperating agents over the same scene.
 
-Agents (``possible_agents``): ``wrist`` (action Box[-1, 1]^2: h, φ) and ``finger_0`` … ``finger_3``
-(action Box[-1, 1]^1: that finger's command), with the same linear maps as the single-agent env.
-Every agent receives the team reward of Eq. 9.
+Agents (``possible_agents``): ``wrist`` and ``finger_0`` … ``finger_3``.  The joint action is the
+single-agent action split after its first values: with Eq. 8 (default) the wrist acts Box[-1, 1]^2
+(h, φ); with the per-episode map the wrist chooses Box[-1, 1]^3 (yaw, reach, closing time); each
+finger acts Box[-1, 1]^1, its own command, with the same maps as the single-agent env.  Every agent
+receives the team reward of Eq. 9.
 
 Observations (default, ``full_observation=False``): every agent sees the shared block — wrist
-(x, y, φ) and the top-5 grasps (20 slots) — and each finger also sees its own κ and τ
-(10 + 10 slots): ``wrist`` 23 floats, ``finger_i`` 43 floats.  With ``full_observation=True`` every
-agent gets the whole S (103).  ``state()`` always returns the whole S of Eq. 7.
+(x, y, φ), the top-5 grasps (20 slots) and the layout's extras, if any — and each finger also sees its
+own κ and τ (10 + 10 slots): with S of Eq. 7, ``wrist`` 23 floats, ``finger_i`` 43 floats
+(:func:`agent_indices`).  With ``full_observation=True`` every agent gets the whole observation
+vector, which ``state()`` always returns.
 
 Episodes, modes, object choice and seeding are those of ``SoftGrasp-v0`` (the same
 :class:`envs.core.EpisodeDriver`): the joint action [wrist, f_0..f_3] is exactly the single-agent
@@ -28,12 +31,22 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.core import EpisodeDriver
 from multifinger.gripper import NUM_FINGERS
-from multifinger.task import NUM_GRASPS, TaskConfig, observation_bounds
+from multifinger.task import ObservationLayout, TaskConfig
 
 WRIST = "wrist"
 FINGERS = tuple(f"finger_{i}" for i in range(NUM_FINGERS))
 AGENTS = (WRIST,) + FINGERS
-SHARED = 3 + 4 * NUM_GRASPS  # wrist pose + grasps
+
+
+def agent_indices(layout: ObservationLayout, full_observation: bool = False) -> dict[str, np.ndarray]:
+    """Each agent's slots of the observation vector: everything for every agent with ``full_observation``;
+    otherwise the shared part (wrist, grasps, extras) for all, plus each finger's own κ and τ."""
+    if full_observation:
+        return {a: np.arange(layout.dim) for a in AGENTS}
+    shared = layout.shared_indices()
+    out = {WRIST: shared}
+    out.update({f: np.concatenate([shared, layout.finger_indices(i)]) for i, f in enumerate(FINGERS)})
+    return out
 
 
 class SoftGraspParallelEnv(ParallelEnv):
@@ -52,30 +65,20 @@ class SoftGraspParallelEnv(ParallelEnv):
         self.n_seg = self.driver.task.n_segments
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        self._low, self._high = observation_bounds(self.n_seg, self.driver.task.config.observe_phase)
+        layout = self.driver.task.layout
+        self._low, self._high = layout.bounds()
+        self._indices = agent_indices(layout, self.full_observation)
         self._obs_spaces = {a: self._make_obs_space(a) for a in AGENTS}
-        self._act_spaces = {WRIST: spaces.Box(-1.0, 1.0, (2,), np.float32)}
+        wrist_dim = self.driver.task.action_map.dim - NUM_FINGERS  # the action map's values before f_1..f_4
+        self._act_spaces = {WRIST: spaces.Box(-1.0, 1.0, (wrist_dim,), np.float32)}
         self._act_spaces.update({f: spaces.Box(-1.0, 1.0, (1,), np.float32) for f in FINGERS})
         self.state_space = spaces.Box(self._low, self._high, dtype=np.float32)
         self._rng = np.random.default_rng()
         self._state = np.zeros(self.driver.task.obs_dim, np.float32)
 
     # ------------------------------------------------------------------ spaces
-    def _slots(self, agent: str) -> np.ndarray:
-        if self.full_observation:
-            return np.arange(self.driver.task.obs_dim)
-        shared = np.arange(SHARED)
-        if self.driver.task.config.observe_phase:  # the episode phase is shared too (last slot of S)
-            shared = np.append(shared, self.driver.task.obs_dim - 1)
-        if agent == WRIST:
-            return shared
-        i = FINGERS.index(agent)
-        k0 = SHARED + i * self.n_seg
-        t0 = SHARED + NUM_FINGERS * self.n_seg + i * self.n_seg
-        return np.concatenate([shared, np.arange(k0, k0 + self.n_seg), np.arange(t0, t0 + self.n_seg)])
-
     def _make_obs_space(self, agent: str) -> spaces.Box:
-        idx = self._slots(agent)
+        idx = self._indices[agent]
         return spaces.Box(self._low[idx], self._high[idx], dtype=np.float32)
 
     @functools.lru_cache(maxsize=None)
@@ -96,7 +99,7 @@ class SoftGraspParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ API
     def _split_obs(self, s: np.ndarray) -> dict[str, np.ndarray]:
-        return {a: s[self._slots(a)].copy() for a in self.agents}
+        return {a: s[self._indices[a]].copy() for a in self.agents}
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode; ``options={"object_id": i}`` chooses the object."""
@@ -147,7 +150,7 @@ class SoftGraspParallelEnv(ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def state(self) -> np.ndarray:
-        """The whole S of Eq. 7 (103 floats)."""
+        """The whole observation vector (S of Eq. 7, 103 floats, by default)."""
         return self._state.copy()
 
     def render(self):

@@ -95,7 +95,7 @@ class ResidualConfig:
     fixed clock — descend to its height with the fingers open, close with its command, lift to the top
     of the height range — and a ∈ [−1, 1]^6 moves it: h = base + a0·``h_range_m`` (descend/close; ignored
     while lifting), φ = base yaw + a1·``phi_range_rad``, f_i = F + a_{2+i}·``finger_range_rad`` (close/lift;
-    the fingers stay open during the descent).  a = 0 is the synergy.  Results: docs/sac.md.
+    the fingers stay open during the descent).  a = 0 is the synergy.  Results: docs/results/sac-variants.md.
     """
 
     descend_steps: int = 8  # ours: 0.8 s at 0.1 s/step covers the ≤ 9 cm descent at 0.5 m/s²

@@ -1,8 +1,9 @@
 """The Techman TM5-700 arm: description from the official kinematics, and its wrist controller.
 
 Joint origins, limits, speeds, efforts and link masses are those of Techman's nominal URDF
-(``tm5-700-nominal.urdf``; reference-notes §1).  The vendor meshes are not used: each link is a
-primitive cylinder spanning the link to the next joint, with the link's official mass.
+(``tm5-700-nominal.urdf``; docs/sources.md, "TM5-700 arm").  The vendor meshes are not used:
+each link is a primitive cylinder spanning the link to the next joint, with the link's official
+mass.
 
 Control is the paper's (Sec. IV-B): the wrist stays vertical, and a wrist command is a position
 ``(x, y, h)`` plus a yaw ``phi`` about the vertical.  Joint angles come from a
@@ -25,7 +26,8 @@ from multifinger.urdf import Joint, Link, Shape
 
 D2R = math.pi / 180.0
 
-# (name, origin xyz m, origin rpy rad, limit rad, max velocity rad/s, effort N m) — notes §1.
+# (name, origin xyz m, origin rpy rad, limit rad, max velocity rad/s, effort N m);
+# source: docs/sources.md, "TM5-700 arm".
 TM5_JOINTS = [
     ("j1", (0.0, 0.0, 0.1452), (0.0, 0.0, 0.0), 270 * D2R, 180 * D2R, 157.0),
     ("j2", (0.0, 0.0, 0.0), (-math.pi / 2, -math.pi / 2, 0.0), 180 * D2R, 180 * D2R, 157.0),
@@ -34,7 +36,7 @@ TM5_JOINTS = [
     ("j5", (0.0, -0.106, 0.0), (math.pi / 2, 0.0, 0.0), 180 * D2R, 225 * D2R, 43.0),
     ("j6", (0.0, -0.11315, 0.0), (math.pi / 2, 0.0, 0.0), 270 * D2R, 225 * D2R, 43.0),
 ]
-TM5_LINK_MASSES_KG = (1.0, 4.032, 8.567, 2.273, 1.576, 1.576, 0.65)  # base -> flange, notes §1
+TM5_LINK_MASSES_KG = (1.0, 4.032, 8.567, 2.273, 1.576, 1.576, 0.65)  # base -> flange, same source
 TM5_LINK_RADII_M = (0.075, 0.065, 0.06, 0.05, 0.045, 0.045, 0.04)  # ours: visual/collision size only
 
 # A home pose with the elbow up and the tool axis pointing down (found by FK; see tests).

@@ -11,7 +11,8 @@ Conventions
   **−v** (counter-clockwise as the picture is seen), the convention of the GG-CNN code base.
 
 The default intrinsics are those of one calibrated Intel RealSense D435 colour stream at
-640×480 (fx 616.4, fy 616.2, cx 310.3, cy 236.6; reference-notes §5), the camera the paper names.
+640×480 (fx 616.4, fy 616.2, cx 310.3, cy 236.6; docs/sources.md, "Wrist camera"), the camera the
+paper names (Sec. IV-A).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ class CameraIntrinsics:
 
     width_px: int = 640  # D435 colour stream (paper Sec. IV-A: a 640x480 image)
     height_px: int = 480
-    fx_px: float = 616.4  # calibrated D435 unit, reference-notes §5
+    fx_px: float = 616.4  # calibrated D435 unit, docs/sources.md, "Wrist camera"
     fy_px: float = 616.2
     cx_px: float = 310.3
     cy_px: float = 236.6

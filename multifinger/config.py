@@ -3,10 +3,12 @@
 Every number that shapes the physics lives here, so that an experiment is described by one
 ``SceneConfig`` (which is hashable and printable).  Sources:
 
-* "paper"  — Vatsal & George, *Augmenting Vision-Based Grasp Plans for Soft Robotic Grippers
-  using RL* (the text in ``shared/seed``);
-* "notes §N" — ``shared/reference-notes.md`` (the TM5-700 URDF, SoMo finger data, PyBullet
-  measurements on this kind of machine);
+* "paper" — Vatsal & George, *Augmenting Vision-Based Grasp Plans for Soft Robotic Grippers
+  using RL*, cited by section, equation or figure;
+* "docs/sources.md, <section>" — that section of the page ``docs/sources.md``, which names the
+  original source of every other fact: the TM5-700 description, the SoMo finger data, the
+  PyBullet measurements of the "lift rig" behind the engine and finger settings, the D435
+  intrinsics;
 * "ours" — a choice of this project where the paper is silent, with the reason.
 """
 
@@ -28,11 +30,14 @@ def _check_positive(obj: object, *names: str) -> None:
 
 @dataclass(frozen=True)
 class PhysicsConfig:
-    """Bullet engine settings (notes §2: Dantzig LCP at 1/120 s was the fast, stable choice)."""
+    """Bullet engine settings: Dantzig LCP at 1/120 s was the fast, stable choice.
 
-    time_step_s: float = 1.0 / 120.0  # notes §2: 1/120 s kept lift success with 2x the speed of 1/240
-    solver_iterations: int = 10  # ours: with 5 (notes §2) the free fingers did not settle at low arm poses
-    dantzig_solver: bool = True  # notes §2: the iterative default never let a free finger settle
+    Measurements behind each default: docs/sources.md, "Physics engine settings".
+    """
+
+    time_step_s: float = 1.0 / 120.0  # lift rig: kept lift success at ~1.8x the speed of 1/240 s
+    solver_iterations: int = 10  # ours: with the lift rig's 5, free fingers did not settle at low arm poses (docs/physics.md)
+    dantzig_solver: bool = True  # lift rig: the iterative default never let a free finger settle
     gravity_mps2: float = -9.81
     deterministic_overlapping_pairs: bool = True  # ours: reproducible contact ordering
 
@@ -42,7 +47,7 @@ class PhysicsConfig:
 
 @dataclass(frozen=True)
 class ArmConfig:
-    """TM5-700 arm: kinematics and masses from Techman's nominal URDF (notes §1)."""
+    """TM5-700 arm: kinematics and masses from Techman's nominal URDF (docs/sources.md, "TM5-700 arm")."""
 
     base_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ours: on the table top
     # Home pose used to seed IK: elbow up, wrist pointing down (ours; found by FK, see arm.py).
@@ -50,7 +55,7 @@ class ArmConfig:
     joint_velocity_gain: float = 1.0
     wrist_speed_mps: float = 0.30  # ours: Cartesian speed of the interpolated wrist set-point
     wrist_accel_mps2: float = 0.5  # ours: trapezoidal set-point profile; a speed step shook grasped objects loose
-    wrist_yaw_speed_radps: float = 3.0  # ours: below J6's 225 deg/s (notes §1)
+    wrist_yaw_speed_radps: float = 3.0  # ours: below J6's 225 deg/s (docs/sources.md, "TM5-700 arm")
     ik_every_steps: int = 4  # ours: IK + motor update rate = 30 Hz at 1/120 s physics steps
 
     def __post_init__(self) -> None:
@@ -60,31 +65,34 @@ class ArmConfig:
 
 @dataclass(frozen=True)
 class GripperConfig:
-    """The four-finger soft gripper (paper Sec. III-A, Fig. 3; finger model after SoMo, notes §2).
+    """The four-finger soft gripper (paper Sec. III-A, Fig. 3; finger model after SoMo).
+
+    Sources of the SoMo and lift-rig values below: docs/sources.md, "Soft finger model".
 
     Compliance model: every joint is a PyBullet position servo with a torque limit.  Under the
     Dantzig solver such a servo holds its reference rigidly until the contact torque reaches the
-    limit and then yields at constant torque (notes §2).  Bending joints follow the finger
-    command; side (twist) joints hold 0 and yield sideways when an object pushes them.
+    limit and then yields at constant torque (docs/sources.md, "Physics engine settings").
+    Bending joints follow the finger command; side (twist) joints hold 0 and yield sideways when
+    an object pushes them.
     """
 
-    palm_side_m: float = 0.06  # ours: paper Fig. 3b dims are not in the text; 6 cm cube (notes §2 lift rig)
+    palm_side_m: float = 0.06  # ours: paper Fig. 3b dims are not in the text; the lift rig's 6 cm cube
     palm_mass_kg: float = 0.20  # ours
     segments_per_finger: int = 10  # paper Sec. III-A: ten segments and a spherical tip
     segment_length_m: float = 0.0095  # ours: 10 segments + tip = 10.3 cm, clears the table at h = 11 cm
-    segment_thickness_m: float = 0.015  # notes §2 lift rig: ~1.5 x 2 x 1 cm boxes
+    segment_thickness_m: float = 0.015  # the lift rig's ~1.5 x 2 x 1 cm boxes
     segment_width_m: float = 0.020
-    segment_mass_kg: float = 0.003  # notes §2: ~3 g (SoMo 2.94 g)
-    tip_radius_m: float = 0.008  # notes §2: ~10 mm spheres in the measured rig; SoMo 15 mm at larger scale
-    tip_mass_kg: float = 0.004  # notes §2
-    alternating_axes: bool = True  # notes §2 / SoMo: bend and side joints alternate along the finger
+    segment_mass_kg: float = 0.003  # the lift rig's ~3 g (SoMo 2.94 g)
+    tip_radius_m: float = 0.008  # ours: the lift rig used 10 mm spheres, SoMo a 15 mm radius
+    tip_mass_kg: float = 0.004  # the lift rig's 4 g
+    alternating_axes: bool = True  # SoMo: bend and side joints alternate along the finger
     lateral_friction: float = 0.8  # paper Sec. III-A
     restitution: float = 0.7  # paper Sec. III-A
-    bend_torque_limit_nm: float = 0.15  # ours, tuned: 0.06 (notes §2) held 5/20 in the lift test, 0.15 held 12/20
+    bend_torque_limit_nm: float = 0.15  # ours, tuned: the lift rig's 0.06 held 5/20 in the lift test, 0.15 held 12/20 (docs/physics.md)
     side_torque_limit_nm: float = 0.04  # ours, tuned on the baseline protocol (first 40 test objects): 0.02 15%, 0.04 25%, 0.08 12.5%, 0.2 2.5%
-    joint_speed_radps: float = 1.0  # notes §2
-    servo_position_gain: float = 0.2  # notes §2
-    servo_velocity_gain: float = 1.0  # notes §2
+    joint_speed_radps: float = 1.0  # the lift rig's
+    servo_position_gain: float = 0.2  # the lift rig's
+    servo_velocity_gain: float = 1.0  # the lift rig's
     command_min_rad: float = -0.4  # ours: bend reference per bending joint; paper uses ±0.2
     command_max_rad: float = 0.4
 
@@ -111,7 +119,7 @@ class SceneConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
-    camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)  # notes §5: D435 at 640x480
+    camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)  # D435 at 640x480 (docs/sources.md, "Wrist camera")
     pick_centre_m: tuple[float, float] = (0.45, -0.15)  # ours: inside the TM5-700's 0.7 m reach
     pick_half_size_m: float = 0.05  # ours: objects are dropped within ±5 cm of the pick centre
     target_centre_m: tuple[float, float] = (0.45, 0.20)  # ours: red region 35 cm from the pick centre

@@ -2,9 +2,10 @@
 
 Geometry (paper Sec. III-A, Fig. 3): a cubical palm on the flange; one finger at each of its four
 lower vertices, symmetric about the tool axis.  Each finger is a chain of ten box segments and a
-spherical tip.  With ``alternating_axes`` (SoMo's layout, reference-notes §2) the joints alternate
-between a *bending* axis (closes the finger towards the tool axis) and a *side* axis (twists the
-finger sideways), starting with a bending joint at the root: five of each per finger.
+spherical tip.  With ``alternating_axes`` (SoMo's layout; docs/sources.md, "Soft finger model")
+the joints alternate between a *bending* axis (closes the finger towards the tool axis) and a
+*side* axis (twists the finger sideways), starting with a bending joint at the root: five of each
+per finger.
 
 Palm frame (the tool frame): origin at the centre of the palm's lower face, z along the fingers
 (pointing down when the wrist is vertical).  Finger ``i`` sits at azimuth 45° + 90°·i.

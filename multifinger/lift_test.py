@@ -11,7 +11,7 @@ from multifinger.config import SceneConfig
 from multifinger.objects import load_split
 from multifinger.scene import GraspScene
 
-LIFT_M = 0.15  # issue 2: lift 15 cm
+LIFT_M = 0.15  # ours: lift 15 cm, well above the 5 cm freeze height of the protocol
 HOLD_S = 0.5  # hold before counting
 HELD_MIN_M = 0.10  # an object still 10 cm up after the hold counts as held
 

@@ -58,7 +58,7 @@ class TaskConfig:
     synergy: SynergyConfig = field(default_factory=SynergyConfig)
     episode_action: EpisodeActionConfig = field(default_factory=EpisodeActionConfig)
     success_bonus: float = 0.0  # ours (0 = the paper's Eq. 9 only): reward added on the last step of a test- or
-    #                             place-mode episode whose scripted place succeeds (training on the test protocol, docs/sac.md)
+    #                             place-mode episode whose scripted place succeeds (training on the test protocol, docs/learning.md)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.success_bonus) and self.success_bonus >= 0):

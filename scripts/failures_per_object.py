@@ -5,9 +5,9 @@ dominant failure per flatness tercile (the object's smallest extent), the overla
 policy ever solves, and one row per object.  Evaluations of one policy over several seeds are pooled by
 giving the same name more than once.
 
-    python scripts/failures_per_object.py baseline=results/sac/eval_baseline \\
-        sac=results/sac/eval_sac_paper_seed0 sac=results/sac/eval_sac_paper_seed1 \\
-        sac=results/sac/eval_sac_paper_seed2 --out results/sac/failures_per_object.md
+    python scripts/failures_per_object.py baseline=results/paper-reproduction/eval_baseline \\
+        sac=results/paper-reproduction/eval_sac_paper_seed0 sac=results/paper-reproduction/eval_sac_paper_seed1 \\
+        sac=results/paper-reproduction/eval_sac_paper_seed2 --out results/paper-reproduction/failures_per_object.md
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Fig. 5-like training curves: episode reward and entropy loss, mean ± std over seeds.
 
     python scripts/plot_training.py                                   # runs/sac/paper/seed*/train.csv
-    python scripts/plot_training.py --runs runs/sac/dt02 --out results/sac/training_curves_dt02.png
+    python scripts/plot_training.py --runs runs/sac/dt02 --out results/sac-variants/step-0.2s/training_curves.png
 
 "Entropy loss" is the entropy-coefficient loss −log α · (log π(a|s) + H̄) that SB2 logs as
 ``ent_coef_loss`` (TorchRL's ``loss_alpha``); the policy entropy estimate −log π is drawn beside it.
@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> None:
     """Parse arguments, read the runs, draw the figure."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", default="runs/sac/paper", help="folder with seed*/train.csv")
-    p.add_argument("--out", default="results/sac/training_curves.png")
+    p.add_argument("--out", default="results/paper-reproduction/training_curves.png")
     p.add_argument("--window", type=int, default=10, help="episodes in the moving average")
     p.add_argument("--title", default=None)
     args = p.parse_args(argv)

@@ -296,7 +296,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--eval-workers", type=int, default=2)
     p.add_argument("--skip-baseline", action="store_true")
     p.add_argument("--runs", default=str(ROOT / "runs" / "sac"))
-    p.add_argument("--results", default=str(ROOT / "results" / "sac"))
+    p.add_argument("--results", default=str(ROOT / "results" / "paper-reproduction"))
     p.add_argument("--log-dir", default=None, help="training logs (default: RUNS/TAG/logs)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)

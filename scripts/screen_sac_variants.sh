@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Session-3 SAC screens for issue 5 (docs/sac.md "Session 3"): one seed each, 2x10^4 steps, then the
+# SAC variant screens (docs/results/sac-variants.md): one seed each, 2x10^4 steps, then the
 # first 40 test objects x 1 repetition with the protocol's episode seeds.  Resumable: finished runs and
 # screens are skipped, interrupted runs resume from their checkpoint.  ~10 min per run on one core.
 #   bash scripts/screen_sac_variants.sh            # all of them (about 1.5 h on one core)

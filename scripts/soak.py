@@ -82,7 +82,7 @@ class ResetTimer:
 def soak(episodes: int, every: int, warmup: int, planner: str) -> dict:
     """Run the soak; returns ``{"summary": ..., "checkpoints": [...]}`` and prints the table as it goes."""
     from agents.evaluation import episode_seed, run_episode
-    from agents.policy import make_policy
+    from agents.registry import make_policy
     from multifinger.objects import load_split
     from multifinger.task import PickPlaceTask, TaskConfig
 

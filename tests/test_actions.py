@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.evaluation import episode_seed, run_episode
-from agents.policy import make_policy
+from agents.registry import make_policy
 from multifinger.actions import EpisodeMap, SynergyConfig, grasp_to_wrist_yaw
 from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig
 

@@ -3,10 +3,13 @@
 Truths used:
 * Bullet's own kinematics of the loaded URDF (teleport with ``resetJointState`` and read
   ``getLinkState``): checks that our numpy ``forward_kinematics`` is the model we simulate.
-* Techman's *standard DH table* (reference-notes §1, transcribed here, not taken from arm.py):
+* Techman's nominal *standard DH table* (docs/sources.md, "TM5-700 arm"; transcribed here, not
+  taken from arm.py):
   an independent parameterisation of the same arm; its end frame must be our flange frame.
-* The notes' statement "At q = 0 the arm points straight up, flange at about (0, -0.235, 0.892) m".
-* The notes' joint table (§1) for limits, velocities and efforts, and the link masses.
+* "At q = 0 the arm points straight up, flange at about (0, -0.235, 0.892) m" (docs/sources.md,
+  "TM5-700 arm", which derives it from the DH table).
+* The joint table of docs/sources.md, "TM5-700 arm" for limits, velocities and efforts, and the
+  link masses.
 
 Tolerances: the URDF writer prints numbers with 6 significant digits (``urdf._f``), so the
 loaded joint origins differ from the exact ones by up to ~4e-6 rad (-pi/2 is written -1.5708);
@@ -28,10 +31,10 @@ from multifinger.scene import GraspScene
 
 D2R = math.pi / 180.0
 
-# Notes §1: (limit deg, max velocity deg/s, effort N m) per joint, J1..J6.
+# docs/sources.md, "TM5-700 arm": (limit deg, max velocity deg/s, effort N m) per joint, J1..J6.
 NOTES_JOINTS = [(270, 180, 157), (180, 180, 157), (155, 180, 157), (180, 225, 43), (180, 225, 43), (270, 225, 43)]
 NOTES_MASSES_KG = (1.0, 4.032, 8.567, 2.273, 1.576, 1.576, 0.65)  # base -> flange
-# Notes §1: standard DH (a, alpha, d, theta offset).
+# docs/sources.md, "TM5-700 arm": standard DH (a, alpha, d, theta offset).
 NOTES_DH = [
     (0.0, -math.pi / 2, 0.1452, 0.0),
     (0.329, 0.0, 0.0, -math.pi / 2),
@@ -106,7 +109,7 @@ def test_link_masses_match_notes(scene) -> None:
 
 
 def test_flange_at_zero_matches_notes(scene) -> None:
-    """Notes §1: at q = 0 the arm points straight up, flange at about (0, -0.235, 0.892) m (2 mm)."""
+    """At q = 0 the arm points straight up, flange at about (0, -0.235, 0.892) m (2 mm; docs/sources.md)."""
     _teleport(scene, np.zeros(6))
     pos, rot = _bullet_frames(scene)[-1]  # tm5_link6 = flange
     base = np.asarray(scene.config.arm.base_position_m)

@@ -11,7 +11,7 @@ import pytest
 from agents.ceiling import run_ceiling, summarise_ceiling
 from agents.variants import GraspVariant
 from agents.evaluation import EvalSpec, evaluate
-from multifinger.task import PickPlaceTask, TaskConfig
+from multifinger.task import TaskConfig
 
 
 class _Task:  # what GraspVariant.action reads: the action map and the planned grasps

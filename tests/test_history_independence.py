@@ -19,7 +19,7 @@ import pybullet as pb
 import pytest
 
 from agents.evaluation import EvalSpec, episode_seed, evaluate, run_episode
-from agents.policy import make_policy
+from agents.registry import make_policy
 from multifinger.task import PHYSICS_ERROR, PickPlaceTask
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +37,7 @@ def _record(task, policy, object_id: int, repeat: int = 0) -> dict:
 def _fresh_process_records(policy: str, object_ids, extra: dict | None = None) -> list[dict]:
     """Each episode as the first episode of a new Python process."""
     code = ("import json, sys; from agents.evaluation import run_episode, episode_seed; "
-            "from agents.policy import make_policy; from multifinger.task import PickPlaceTask; "
+            "from agents.registry import make_policy; from multifinger.task import PickPlaceTask; "
             "a = json.loads(sys.argv[1]); t = PickPlaceTask(); p = make_policy(a['policy'], **a['kw']); "
             "r = run_episode(t, p, a['oid'], a['rep'], episode_seed(0, a['rep'], a['oid'])); r.pop('duration_s'); "
             "print(json.dumps(r))")

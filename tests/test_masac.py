@@ -96,8 +96,14 @@ def test_resume_is_exact_and_continues_step_count(runs, tmp_path):
     mid = load_checkpoint(tmp_path / CHECKPOINT_NAME)
     assert mid["step"] == 50 and mid["episode"] == 2 and mid["buffer"] is not None
     assert mid["optim"]["finger/actor"]["state"]  # updates (and Adam moments) happened before the checkpoint
+    size_50 = (tmp_path / CHECKPOINT_NAME).stat().st_size
     s = train(cfg, tmp_path, resume=True, object_ids=IDS)
     assert s["steps"] == 100
+    # 50 more transitions: S, S' (103 each), wrist o, o' (23), finger o, o' (4 × 43), A (6), 5 rewards in float32,
+    # done/terminated/truncated of 5 agents as bools; torch.save pads each of the 17 buffer tensors to 64 bytes
+    per_transition = 4 * (2 * 103 + 2 * 23 + 2 * 4 * 43 + 6 + 5) + 15  # 2443 bytes
+    grown = (tmp_path / CHECKPOINT_NAME).stat().st_size - size_50
+    assert abs(grown - 50 * per_transition) < 17 * 64 + 64, grown / 50
     a, b = load_checkpoint(out_full / FINAL_NAME), load_checkpoint(tmp_path / FINAL_NAME)
     assert a["step"] == b["step"] == 100
     for g in GROUPS:
@@ -168,7 +174,7 @@ def test_policy_runs_in_evaluator_and_checks_its_algo(runs, tmp_path):
 
 def test_cli_flags_reach_the_config():
     from agents.masac import config_from_args
-    from multifinger.cli import build_parser
+    from agents.cli import build_parser
 
     args = build_parser().parse_args(["train", "--algo", "isac", "--no-share-fingers", "--seed", "3", "--steps", "500",
                                       "--out", "x", "--planner", "geometric"])
@@ -176,3 +182,43 @@ def test_cli_flags_reach_the_config():
     assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps, cfg.planner) == ("isac", False, 3, 500, "geometric")
     args = build_parser().parse_args(["train", "--algo", "masac", "--out", "x"])
     assert config_from_args(args).share_fingers is True
+
+
+@pytest.mark.parametrize("field,value", [("phi_half_range_rad", 0.3), ("actor_init_log_std", -1.5),
+                                         ("actor_warmup_steps", 100)])
+def test_single_agent_settings_are_refused(field, value):
+    """MASAC/ISAC have no φ residual, actor output init or actor warm-up: asking for one is an error, not a no-op."""
+    import argparse
+
+    from agents.common import config_from_dict
+    from agents.masac import config_from_args, main_from_args
+
+    with pytest.raises(ValueError, match=field):
+        config_from_dict(MASACConfig, {field: value})
+    for algo in ("masac", "isac"):
+        args = argparse.Namespace(algo=algo, seed=0, planner="geometric", out="unused", resume=False, **{field: value})
+        with pytest.raises(ValueError, match=rf"{algo} does not use {field}={value!r}"):
+            config_from_args(args)
+        with pytest.raises(ValueError, match=field):
+            main_from_args(args)
+
+
+def test_observe_phase_is_refused():
+    import argparse
+
+    from agents.masac import config_from_args
+
+    with pytest.raises(ValueError, match="observe_phase"):
+        MASACConfig(observe_phase=True)
+    with pytest.raises(ValueError, match="observe_phase"):
+        config_from_args(argparse.Namespace(algo="isac", seed=0, planner="geometric", observe_phase=True))
+
+
+def test_cli_refuses_a_single_agent_flag_in_one_line(tmp_path, capsys):
+    from agents.cli import main
+
+    out = tmp_path / "run"
+    code = main(["train", "--algo", "masac", "--phi-residual", "0.3", "--planner", "geometric", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "phi_half_range_rad=0.3" in err[0], err
+    assert not out.exists()

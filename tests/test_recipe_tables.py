@@ -15,26 +15,26 @@ import reproduce_paper  # noqa: E402
 
 @pytest.fixture
 def results(tmp_path):
-    """A copy of results/sac and results/multiagent (the stage rewrites summary.json and table.md in place)."""
-    for name in ("sac", "multiagent"):
+    """A copy of results/paper-reproduction and results/multiagent-ablation (the stage rewrites summary.json and table.md in place)."""
+    for name in ("paper-reproduction", "multiagent-ablation"):
         shutil.copytree(ROOT / "results" / name, tmp_path / name)
     return tmp_path
 
 
 def test_sac_table_from_committed_records(results, capsys):
-    (results / "sac" / "summary.json").unlink()
-    (results / "sac" / "table.md").unlink()
-    reproduce_paper.main(["--stage", "table", "--results", str(results / "sac"), "--runs", str(results / "no-runs")])
+    (results / "paper-reproduction" / "summary.json").unlink()
+    (results / "paper-reproduction" / "table.md").unlink()
+    reproduce_paper.main(["--stage", "table", "--results", str(results / "paper-reproduction"), "--runs", str(results / "no-runs")])
     for name in ("summary.json", "table.md"):
-        assert (results / "sac" / name).read_text() == (ROOT / "results" / "sac" / name).read_text(), name
+        assert (results / "paper-reproduction" / name).read_text() == (ROOT / "results" / "paper-reproduction" / name).read_text(), name
     assert not (results / "no-runs").exists()  # nothing was read from or written to a runs folder
 
 
 def test_multiagent_table_from_committed_records(results, capsys):
-    (results / "multiagent" / "summary.json").unlink()
-    (results / "multiagent" / "table.md").unlink()
-    ablate_multiagent.main(["--stage", "table", "--results", str(results / "multiagent"),
-                            "--sac-results", str(results / "sac"), "--runs", str(results / "no-runs")])
+    (results / "multiagent-ablation" / "summary.json").unlink()
+    (results / "multiagent-ablation" / "table.md").unlink()
+    ablate_multiagent.main(["--stage", "table", "--results", str(results / "multiagent-ablation"),
+                            "--sac-results", str(results / "paper-reproduction"), "--runs", str(results / "no-runs")])
     for name in ("summary.json", "table.md"):
-        assert (results / "multiagent" / name).read_text() == (ROOT / "results" / "multiagent" / name).read_text(), name
-    assert "-0.8 [-2.3, +0.7]" in (results / "multiagent" / "table.md").read_text()  # MASAC shared − SAC
+        assert (results / "multiagent-ablation" / name).read_text() == (ROOT / "results" / "multiagent-ablation" / name).read_text(), name
+    assert "-0.8 [-2.3, +0.7]" in (results / "multiagent-ablation" / "table.md").read_text()  # MASAC shared − SAC

@@ -104,7 +104,7 @@ def test_mlp_layer_norm_layout():
 
 def test_learned_policy_runs_in_evaluator(full_run, tmp_path):
     from agents.evaluation import EvalSpec, evaluate
-    from agents.policy import make_policy, policy_names
+    from agents.registry import make_policy, policy_names
 
     out_full, _ = full_run
     assert {"sac", "masac", "isac"} <= set(policy_names())
@@ -121,7 +121,7 @@ def test_learned_policy_runs_in_evaluator(full_run, tmp_path):
 
 def test_open_choice_options_round_trip(tmp_path):
     from agents.common import residual_phi
-    from agents.policy import make_policy
+    from agents.registry import make_policy
     from multifinger.task import grasp_to_wrist_yaw
 
     cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, reward_w2_per_m=10.0, phi_half_range_rad=0.15,
@@ -172,15 +172,17 @@ def test_task_overrides_reach_the_training_env_and_the_evaluator():
     from agents.common import task_overrides_from_config
 
     ov = {"scene.gripper.command_min_rad": -0.2, "scene.gripper.command_max_rad": 0.2}
-    cfg = SACConfig(task_overrides=ov)
+    cfg = SACConfig(task_overrides=ov, planner="geometric")
     task = cfg.task_config()
     assert (task.scene.gripper.command_min_rad, task.scene.gripper.command_max_rad) == (-0.2, 0.2)
     assert task_overrides_from_config(cfg.to_dict()) == ov
     from multifinger.task import PickPlaceTask
 
-    t = PickPlaceTask.__new__(PickPlaceTask)  # the action map needs only the config
-    t.config = task
-    _, _, f = t.action_to_command(np.array([0, 0, -1, -0.5, 0.5, 1.0]))
+    t = PickPlaceTask(task)
+    try:
+        _, _, f = t.action_to_command(np.array([0, 0, -1, -0.5, 0.5, 1.0]))
+    finally:
+        t.scene.close()
     assert np.allclose(f, [-0.2, -0.1, 0.1, 0.2])  # f = −0.2 + (a + 1)/2 · 0.4, by hand
     with pytest.raises(ValueError, match="unknown setting"):
         SACConfig(task_overrides={"scene.gripper.no_such_field": 1})
@@ -189,7 +191,7 @@ def test_task_overrides_reach_the_training_env_and_the_evaluator():
 
 
 def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
-    from agents.policy import make_policy
+    from agents.registry import make_policy
 
     cfg = dataclasses.replace(CFG, total_steps=200, actor_init_log_std=-1.5, actor_warmup_steps=10**6)
     train(cfg, tmp_path, object_ids=IDS)
@@ -200,22 +202,26 @@ def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
     assert np.all(a == 0)  # the zero-initialised output layer is untouched: still μ = 0 everywhere
 
 
-def test_train_cli_rejects_bad_settings_in_one_line(tmp_path):
+def test_train_cli_rejects_bad_settings_before_writing_anything(tmp_path):
     import argparse
 
     from agents.sac import main_from_args
 
-    args = argparse.Namespace(seed=0, planner="geometric", success_bonus=5.0, out=str(tmp_path), resume=False)
-    with pytest.raises(SystemExit, match="needs train_mode"):
-        main_from_args(args)
-    args = argparse.Namespace(seed=0, planner="geometric", task_set=["residual.nope=1"], out=str(tmp_path), resume=False)
-    with pytest.raises(SystemExit, match="unknown setting 'nope'"):
-        main_from_args(args)
+    for extra, error, message in [({"success_bonus": 5.0}, ValueError, "needs train_mode"),
+                                  ({"task_set": ["residual.nope=1"]}, ValueError, "unknown setting 'nope'"),
+                                  ({"checkpoint_every": 70}, ValueError, "multiple of episode_steps"),
+                                  ({"full_observation": True}, ValueError, "sac does not use full_observation=True"),
+                                  ({"share_fingers": False}, ValueError, "sac does not use share_fingers=False"),
+                                  ({"resume": True}, CheckpointError, "does not exist")]:
+        args = argparse.Namespace(**{"seed": 0, "planner": "geometric", "out": str(tmp_path / "run"), "resume": False,
+                                     **extra})
+        with pytest.raises(error, match=message):
+            main_from_args(args)
     assert not any(tmp_path.iterdir())  # nothing written
 
 
 def test_actor_and_alpha_learn_once_the_warmup_ends(tmp_path):
-    from agents.policy import make_policy
+    from agents.registry import make_policy
 
     cfg = dataclasses.replace(CFG, total_steps=200, actor_init_log_std=-1.5, actor_warmup_steps=120)
     train(cfg, tmp_path, object_ids=IDS)

@@ -78,7 +78,7 @@ def test_incomplete_objects_are_left_out_of_the_object_ci():
 
 
 def test_committed_evaluation_numbers_are_reproduced_exactly():
-    folder = ROOT / "results" / "sac" / "eval_baseline"
+    folder = ROOT / "results" / "paper-reproduction" / "eval_baseline"
     recs = stats.read_records(folder / "episodes.jsonl")
     committed = json.loads((folder / "summary.json").read_text())
     assert list(stats.table_ci(stats.success_table(recs))) == committed["ci95_bootstrap_objects"]

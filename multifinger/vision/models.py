@@ -9,7 +9,8 @@ state-dict keys of the authors' code base so that their published state dicts lo
 * :class:`GGCNN2` – one ``features`` :class:`torch.nn.Sequential` (convolutions at indices
   0, 2, 5, 7, 10, 12, 15, 18) plus the four 1×1 ``*_output`` heads (66,676 parameters).
 
-Layer shapes follow reference-notes §4; the implementation here is our own.
+Layer shapes follow Morrison et al. 2018 and the authors' code (docs/sources.md, "GG-CNN"); the
+implementation here is our own.
 """
 
 from __future__ import annotations

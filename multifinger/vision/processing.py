@@ -1,4 +1,4 @@
-"""GG-CNN depth pre-processing and map post-processing (reference-notes §4).
+"""GG-CNN depth pre-processing and map post-processing (Morrison et al. 2018; docs/sources.md, "GG-CNN").
 
 Pre-processing (:func:`preprocess_depth`)
     1. crop a 300×300 window from the 640×480 depth image: centred in the image by default, or

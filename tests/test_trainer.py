@@ -1,0 +1,153 @@
+"""The shared training loop: compact checkpoints, physics divergences, partial writes, refused settings."""
+
+import csv
+import dataclasses
+
+import pytest
+import torch
+
+from agents.common import load_checkpoint, truncate_csv
+from agents.trainer import CHECKPOINT_NAME, FINAL_NAME
+
+IDS = [0, 10, 20]
+OBS_DIM, ACT_DIM = 103, 6  # S of Eq. 7, A of Eq. 8
+FLOAT32, BOOL = 4, 1  # bytes
+
+
+def _rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_checkpoint_holds_only_the_filled_buffer_and_resumes_exactly(tmp_path):
+    """200 more transitions add 200 × (S, A, S', r in float32 + done, terminated, truncated as bools) bytes."""
+    from agents.sac import SACConfig, train
+
+    cfg = SACConfig(total_steps=200, planner="geometric", checkpoint_every=100, progress=False)
+    per_transition = FLOAT32 * (OBS_DIM + ACT_DIM + OBS_DIM + 1) + 3 * BOOL  # 855 bytes
+    # torch.save aligns every tensor's data to 64 bytes: at most 63 bytes of padding per buffer tensor (7 of them)
+    # differ between two checkpoints; the rest of a checkpoint (networks, Adam moments, RNGs) has a fixed size
+    tolerance = 7 * 64 + 64
+    run = tmp_path / "run"
+    train(cfg, run, object_ids=IDS)
+    size_200 = (run / CHECKPOINT_NAME).stat().st_size
+    no_buffer = (run / FINAL_NAME).stat().st_size  # the same state at step 200 without the buffer
+    # + the buffer entry's own names, TensorDict metadata and writer cursor (about 2 kB); the whole preallocated
+    # capacity (50,000 transitions, 43 MB) would be far outside
+    assert abs(size_200 - no_buffer - 200 * per_transition) < tolerance + 4_000
+    mid = load_checkpoint(run / CHECKPOINT_NAME)
+    stored = mid["buffer"]["transitions"]
+    assert {k: v.shape[0] for k, v in stored.items() if isinstance(v, torch.Tensor)} == dict.fromkeys(
+        ["observation", "action", "next.observation", "next.reward", "next.done", "next.terminated",
+         "next.truncated"], 200)
+    assert all(v.dtype in (torch.float32, torch.bool) for v in stored.values() if isinstance(v, torch.Tensor))
+
+    train(dataclasses.replace(cfg, total_steps=400), run, resume=True, object_ids=IDS)
+    size_400 = (run / CHECKPOINT_NAME).stat().st_size
+    assert abs(size_400 - size_200 - 200 * per_transition) < tolerance, (size_400 - size_200) / 200
+
+    straight = tmp_path / "straight"
+    train(dataclasses.replace(cfg, total_steps=400), straight, object_ids=IDS)
+    a, b = load_checkpoint(straight / CHECKPOINT_NAME), load_checkpoint(run / CHECKPOINT_NAME)
+    for k in a["loss"]:  # actor, critics, target critics, log α
+        assert torch.equal(a["loss"][k], b["loss"][k]), k
+    for k, v in a["buffer"]["transitions"].items():
+        if isinstance(v, torch.Tensor):
+            assert torch.equal(v, b["buffer"]["transitions"][k]), k
+    assert a["optim"]["actor"]["state"][0]["exp_avg"].equal(b["optim"]["actor"]["state"][0]["exp_avg"])
+    assert [r["episode_reward"] for r in _rows(straight / "train.csv")] == \
+           [r["episode_reward"] for r in _rows(run / "train.csv")]
+    assert [int(r["step"]) for r in _rows(run / "train.csv")] == list(range(50, 401, 50))
+
+
+class _Diverge:
+    """Wraps PickPlaceTask.step and .reset: steps ``step_calls`` raise a PhysicsDivergenceError, and so does the
+    first reset after the first of them."""
+
+    def __init__(self, step, reset, step_calls):
+        self.step, self.reset, self.step_calls, self.n, self.reset_pending = step, reset, set(step_calls), 0, False
+
+    def on_step(self, task, action):
+        from multifinger.scene import PhysicsDivergenceError
+
+        self.n += 1
+        if self.n in self.step_calls:
+            self.reset_pending = self.n == min(self.step_calls)
+            raise PhysicsDivergenceError(f"injected at step call {self.n}")
+        return self.step(task, action)
+
+    def on_reset(self, task, *args, **kw):
+        from multifinger.scene import PhysicsDivergenceError
+
+        if self.reset_pending:
+            self.reset_pending = False
+            raise PhysicsDivergenceError("injected at a reset")
+        return self.reset(task, *args, **kw)
+
+
+@pytest.mark.parametrize("algo", ["sac", "isac"])
+def test_a_diverged_episode_is_logged_and_not_learned_from(algo, tmp_path, monkeypatch):
+    from multifinger.task import PickPlaceTask
+
+    div = _Diverge(PickPlaceTask.step, PickPlaceTask.reset, [30, 61])
+    monkeypatch.setattr(PickPlaceTask, "step", lambda task, action: div.on_step(task, action))
+    monkeypatch.setattr(PickPlaceTask, "reset", lambda task, *a, **kw: div.on_reset(task, *a, **kw))
+    kw = dict(total_steps=100, episode_steps=25, learning_starts=25, batch_size=16, checkpoint_every=25,
+              planner="geometric", progress=False)
+    if algo == "sac":
+        from agents.sac import SACConfig, train
+
+        cfg = SACConfig(**kw)
+    else:
+        from agents.masac import MASACConfig, train
+
+        cfg = MASACConfig(algo=algo, **kw)
+    with pytest.warns(RuntimeWarning, match="physics divergence"):
+        summary = train(cfg, tmp_path, object_ids=IDS)
+    assert summary["steps"] == 100
+    # step call 30 is env step 30 (the 5th of episode 1): the step counter stays at 29, so call 61 is env step 60
+    events = [(e["event"], int(e["step"])) for e in _rows(tmp_path / "events.csv")]
+    assert events == [("physics_error", 30), ("reset_physics_error", 30), ("physics_error", 60)]
+    assert all("injected" in e["error"] for e in _rows(tmp_path / "events.csv"))
+    rows = _rows(tmp_path / "train.csv")
+    assert [int(r["episode_length"]) for r in rows] == [25, 25, 25]  # the two cut episodes have no row
+    assert [int(r["step"]) for r in rows] == [25, 54, 84]
+    final = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    assert final["step"] == 84 and summary["episodes"] == 3
+    lengths = {v.shape[0] for v in final["buffer"]["transitions"].values() if isinstance(v, torch.Tensor)}
+    assert lengths == {84}  # every counted step stored once, the diverged steps not at all
+
+
+def test_truncate_csv_drops_later_rows_and_a_half_written_line(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("step,episode,x\r\n50,0,1.5\r\n100,1,2\r\n150,2,3\r\n20")  # a kill cut the last row at "20"
+    truncate_csv(p, 100)
+    assert p.read_bytes().decode() == "step,episode,x\r\n50,0,1.5\r\n100,1,2\r\n"
+    p.write_text("step,episode,x\r\n50,0\r\n")  # a complete line with fields missing is not a row either
+    truncate_csv(p, 100)
+    assert p.read_bytes().decode() == "step,episode,x\r\n"
+    p.write_text("step,epi")  # not even the header
+    truncate_csv(p, 100)
+    assert p.read_bytes().decode() == ""
+
+
+def test_fresh_run_removes_partial_writes_and_rows_of_a_run_killed_before_its_first_checkpoint(tmp_path):
+    from agents.sac import SACConfig, train
+
+    (tmp_path / ".checkpoint.pt.abc123.tmp").write_bytes(b"half a checkpoint")
+    (tmp_path / "train.csv").write_text("step,episode\r\n50,0\r\n")
+    (tmp_path / "notes.txt").write_text("mine")
+    cfg = SACConfig(total_steps=50, planner="geometric", checkpoint_every=50, progress=False)
+    train(cfg, tmp_path, object_ids=IDS)
+    assert not list(tmp_path.glob(".*.tmp"))
+    assert [int(r["step"]) for r in _rows(tmp_path / "train.csv")] == [50]
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
+    from agents.common import CheckpointError, save_checkpoint
+    from agents.sac import SACConfig, train
+
+    save_checkpoint(tmp_path / CHECKPOINT_NAME, {"kind": "sac", "meta": {}, "config": {}})
+    with pytest.raises(CheckpointError, match="format 1"):
+        train(SACConfig(planner="geometric", progress=False), tmp_path, resume=True, object_ids=IDS)
