@@ -28,10 +28,14 @@ from multifinger.stats import bootstrap_ci, fmt_ci, fmt_pct, paired_diff_ci, rea
 
 
 def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn") -> EvalSpec:
-    """The evaluation of one variant: the protocol with the per-episode action map."""
+    """The evaluation of one variant: the protocol with the per-episode action map.
+
+    The records keep the decision's observation in the ``full`` layout (a superset of every layout, which does
+    not change the episode), so a run on the train split serves as prior data for any observation setting.
+    """
     kw = {k: val for k, val in dataclasses.asdict(v).items() if k != "name"}
     return EvalSpec(policy="grasp_variant", split=split, repeats=repeats, limit=limit, planner=planner,
-                    policy_kwargs=kw, task_overrides={"action_mode": "episode"})
+                    policy_kwargs=kw, task_overrides={"action_mode": "episode", "observation": "full"})
 
 
 def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,

@@ -125,16 +125,23 @@ def tanh_normal_actor(body: nn.Module, obs_key, action_key, spec, loc_key="loc",
         distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=False)
 
 
-def sac_loss(cfg: "TrainConfig", actor, qvalue, action_spec, **keys):
+def sac_loss(cfg: "TrainConfig", actor, qvalue, action_spec, num_critics: int = 2, **keys):
     """TorchRL's ``SACLoss`` (twin Q, learned α from ``alpha_init``, TD(0) targets), its ``SoftUpdate`` and three Adams.
 
-    ``keys`` are the loss's tensordict keys (``set_keys``) for agents whose data are nested (multi-agent groups).
+    ``num_critics`` > 2: TorchRL's ``REDQLoss`` instead — an ensemble whose TD target takes the minimum over a
+    random pair of target critics (REDQ, Chen et al. 2021), with α effectively unclamped (1e-8..1e8) as in SAC.  ``keys`` are the loss's
+    tensordict keys (``set_keys``) for agents whose data are nested (multi-agent groups).
     Returns ``(loss, updater, {"actor", "critic", "alpha": optimiser})``.
     """
-    from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
+    from torchrl.objectives import REDQLoss, SACLoss, SoftUpdate, ValueEstimators
 
-    loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", alpha_init=cfg.alpha_init, fixed_alpha=False,
-                   action_spec=action_spec, target_entropy="auto" if cfg.target_entropy is None else cfg.target_entropy)
+    common = dict(loss_function="l2", alpha_init=cfg.alpha_init, fixed_alpha=False, action_spec=action_spec,
+                  target_entropy="auto" if cfg.target_entropy is None else cfg.target_entropy)
+    if num_critics == 2:
+        loss = SACLoss(actor, qvalue, num_qvalue_nets=2, **common)
+    else:
+        loss = REDQLoss(actor, qvalue, num_qvalue_nets=num_critics, sub_sample_len=2, min_alpha=1e-8, max_alpha=1e8,
+                        **common)
     if keys:
         loss.set_keys(**keys)
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)

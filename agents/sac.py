@@ -45,6 +45,18 @@ class SACConfig(TrainConfig):
     actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
     #                              first update on); 0 = SB2's behaviour. With residual actions the actor then starts
     #                              following a critic that has seen the synergy's neighbourhood, not a random one
+    num_critics: int = 2  # SB2/TorchRL SAC: twin Q; more = an ensemble whose TD target is the minimum over a random
+    #                       pair (REDQ, Chen et al. 2021; used by RLPD, Ball et al. 2023), the actor following their mean
+    prior_data: str | None = None  # ours: a prior dataset folder (agents/prior.py); then ``prior_ratio`` of every batch
+    #                                is drawn from it and the rest from the online buffer (RLPD's symmetric sampling)
+    prior_ratio: float = 0.5  # RLPD (Ball et al. 2023): half of each batch from the prior data
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.num_critics < 2:
+            raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
+        if not 0.0 < self.prior_ratio < 1.0:
+            raise ValueError(f"prior_ratio must lie in (0, 1), got {self.prior_ratio}")
 
 
 # ====================================================================== 2. environment
@@ -124,6 +136,30 @@ def make_actor_critic(cfg: SACConfig, env):
     return actor, body, qvalue
 
 
+def load_prior_for(cfg: SACConfig, env):
+    """The prior transitions of ``cfg.prior_data``, checked against the env's observation and action sizes.
+
+    ``prior_data`` is a dataset folder (:func:`agents.prior.save_prior`) or a folder of per-episode evaluations
+    (e.g. a ``multifinger ceiling --split train`` run): then every ``episodes.jsonl`` below it is turned into
+    transitions with this run's own reward settings (:func:`agents.prior.build_prior`).
+    """
+    from agents.prior import PRIOR_META, build_prior, load_prior
+
+    root = Path(cfg.prior_data)
+    if (root / PRIOR_META).exists():
+        td = load_prior(root)
+    else:
+        files = sorted(root.rglob("episodes.jsonl"))
+        if not files:
+            raise FileNotFoundError(f"prior_data {root} holds neither a prior dataset nor episode records")
+        td, _ = build_prior(files, cfg.task_config())
+    for key, spec in (("observation", env.observation_spec["observation"]), ("action", env.action_spec)):
+        if td[key].shape[-1] != spec.shape[-1]:
+            raise ValueError(f"prior data {cfg.prior_data} has {key}s of size {td[key].shape[-1]}, this run's env "
+                             f"{spec.shape[-1]} (build them for the same task settings)")
+    return td
+
+
 # ====================================================================== 4. the algorithm
 class SAC(Algorithm):
     """One agent: a TanhNormal actor, twin Q critics and a learned α on the whole S and A (Eq. 7, 8)."""
@@ -140,8 +176,11 @@ class SAC(Algorithm):
         self.cfg = cfg
         self.env, self.raw_env = (env_factory or make_env)(cfg, cfg.seed, object_ids)
         self.actor, self.body, qvalue = make_actor_critic(cfg, self.env)
-        self.loss_module, updater, self.optimisers = sac_loss(cfg, self.actor, qvalue, self.env.action_spec)
+        self.loss_module, updater, self.optimisers = sac_loss(cfg, self.actor, qvalue, self.env.action_spec,
+                                                               num_critics=cfg.num_critics)
         self.target_updaters = [updater]
+        self.prior = None if cfg.prior_data is None else load_prior_for(cfg, self.env)
+        self.prior_ratio = cfg.prior_ratio
         self.meta = {"algo": "sac", "obs_dim": self.env.observation_spec["observation"].shape[-1],
                      "act_dim": self.env.action_spec.shape[-1], "hidden": list(cfg.hidden),
                      "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale,

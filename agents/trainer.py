@@ -69,6 +69,8 @@ class Algorithm(abc.ABC):
     transition_keys: Sequence  # the entries of a step's TensorDict that the replay buffer keeps
     reward_keys: Sequence  # the rewards among them (scaled by reward_scale); the first is the team reward
     optimisers: dict[str, torch.optim.Optimizer]
+    prior: Any = None  # a TensorDict of prior transitions (the transition_keys), or None
+    prior_ratio: float = 0.5  # with prior data: the share of every batch drawn from it
     target_updaters: Sequence  # TorchRL ``SoftUpdate`` objects
     log_fields: Sequence[str]  # the statistics :meth:`loss` returns; their episode means are train.csv columns
 
@@ -96,10 +98,10 @@ class Algorithm(abc.ABC):
 
 # ====================================================================== replay buffer
 def make_buffer(cfg: TrainConfig):
-    """A uniform replay buffer of ``buffer_size`` transitions in a ``LazyTensorStorage``."""
+    """A uniform replay buffer of ``buffer_size`` transitions in a ``LazyTensorStorage`` (batches sized at sampling)."""
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
-    return ReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size), batch_size=cfg.batch_size)
+    return ReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size))
 
 
 def buffer_state(rb) -> dict | None:
@@ -231,6 +233,21 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
         bar = tqdm(total=cfg.total_steps, initial=step, desc=f"{algo.name} seed {cfg.seed}", unit="step",
                    smoothing=0.05)
 
+    # ---- batches: uniform from the online buffer, or (with prior data) RLPD's mix of prior and online transitions
+    prior = algo.prior
+    if prior is not None:
+        prior = prior.select(*algo.transition_keys).clone()
+        for k in algo.reward_keys:
+            prior[k] = prior[k] * cfg.reward_scale
+        n_prior = int(round(cfg.batch_size * algo.prior_ratio))
+    min_online = cfg.batch_size if prior is None else 1  # with prior data, updates start with the first transition
+
+    def sample():
+        if prior is None:
+            return rb.sample(cfg.batch_size)
+        online = rb.sample(cfg.batch_size - n_prior)
+        return torch.cat([online, prior[torch.randint(len(prior), (n_prior,))]], 0)
+
     # ---- act → step → store → learn → (episode end: log, checkpoint, reset)
     next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     td = reset()
@@ -257,9 +274,9 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
                 tr[k] = tr[k] * cfg.reward_scale
         rb.add(tr)
 
-        if step >= cfg.learning_starts and step % cfg.train_freq == 0 and len(rb) >= cfg.batch_size:
+        if step >= cfg.learning_starts and step % cfg.train_freq == 0 and len(rb) >= min_online:
             for g in range(cfg.gradient_steps):
-                total, stats = algo.loss(rb.sample(), step)
+                total, stats = algo.loss(sample(), step)
                 for o in algo.optimisers.values():
                     o.zero_grad(set_to_none=True)
                 total.backward()

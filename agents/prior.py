@@ -1,0 +1,115 @@
+"""Prior data: recorded one-decision episodes as transitions that a learner samples beside its own.
+
+An evaluation in the per-episode action mode (``TaskConfig(action_mode="episode")``, e.g. every variant of
+``multifinger ceiling --split train``) records each episode as one transition: the observation at the
+decision (in the ``full`` observation layout), the action, and the state that Eq. 9 is computed from
+(:meth:`multifinger.task.PickPlaceTask.run_protocol`).  :func:`build_prior` turns such records into a
+TorchRL-ready ``TensorDict`` — ``observation``, ``action`` and ``next`` (``observation``, ``reward``,
+``done``, ``terminated``, ``truncated``) — with the reward a *given* training recipe would have paid:
+Eq. 9 with that recipe's ``RewardConfig`` plus its ``success_bonus`` on success, and the observation cut
+to that recipe's layout.  The dataset is saved as a memory-mapped TensorDict folder (:func:`save_prior`)
+and read back with :func:`load_prior`.
+
+Prior data must come from train objects only: :func:`build_prior` refuses records of test objects.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import torch
+
+from multifinger.objects import load_split
+from multifinger.reward import reward_terms
+from multifinger.stats import read_records
+from multifinger.task import ObservationLayout, TaskConfig
+
+PRIOR_META = "prior.json"
+
+
+def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
+    """The transitions of the per-episode records in ``record_files``, for training episodes of ``task``.
+
+    ``task`` must use the per-episode action map and a training mode whose episode ends with the protocol's
+    place (the reward of a recorded episode is Eq. 9 after the lift plus ``success_bonus`` on success, which
+    is what a ``place``-mode training episode pays).
+    """
+    from tensordict import TensorDict
+
+    if task.action_mode != "episode":
+        raise ValueError(f"prior data are one-decision episodes: the recipe needs action_mode='episode', "
+                         f"not {task.action_mode!r}")
+    train_ids = {e.object_id for e in load_split("train")}
+    target = ObservationLayout.of(task)
+    obs, act, rew, meta = [], [], [], {"files": [], "episodes": 0, "successes": 0}
+    for path in record_files:
+        recs = read_records(path)
+        if not recs:
+            raise ValueError(f"{path} holds no episode records")
+        meta["files"].append(str(path))
+        for r in recs:
+            if r["object_id"] not in train_ids:
+                raise ValueError(f"{path}: object {r['object_id']} is not a train object (prior data come from the "
+                                 f"train split only)")
+            tr = r.get("transition")
+            if tr is None:
+                raise ValueError(f"{path}: episode of object {r['object_id']} has no transition (expected records of "
+                                 f"the per-episode action mode)")
+            obs.append(_to_layout(np.asarray(tr["observation"], np.float64), tr["layout"], target))
+            act.append(tr["action"])
+            eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
+                               float(tr["lift_height_m"]), task.reward).total
+            rew.append(eq9 + task.success_bonus * float(r["success"]))
+            meta["successes"] += int(r["success"])
+    n = len(obs)
+    meta["episodes"] = n
+    if n == 0:
+        raise ValueError("no episode records given")
+    o = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+    ones = torch.ones(n, 1, dtype=torch.bool)
+    td = TensorDict({"observation": o, "action": torch.as_tensor(np.asarray(act), dtype=torch.float32),
+                     "next": {"observation": o.clone(), "reward": torch.as_tensor(rew, dtype=torch.float32)[:, None],
+                              "done": ones, "terminated": ones.clone(), "truncated": ~ones}}, batch_size=[n])
+    return td, meta
+
+
+def _to_layout(obs: np.ndarray, kind: str, target: ObservationLayout) -> np.ndarray:
+    """A recorded observation (layout ``kind``) in the ``target`` layout, slot by slot by name."""
+    src = ObservationLayout(target.n_segments, kind).names()
+    if len(src) != len(obs):
+        raise ValueError(f"a recorded {kind!r} observation has {len(obs)} values, expected {len(src)}")
+    where = {n: i for i, n in enumerate(src)}
+    missing = [n for n in target.names() if n not in where]
+    if missing:
+        raise ValueError(f"recorded {kind!r} observations lack the slots {missing[:5]} of the recipe's layout")
+    return obs[[where[n] for n in target.names()]]
+
+
+def save_prior(td, meta: dict, out_dir: str | Path) -> Path:
+    """Write the dataset as a memory-mapped TensorDict folder with ``prior.json`` beside it (which marks it complete)."""
+    out = Path(out_dir)
+    if (out / PRIOR_META).exists():
+        raise ValueError(f"{out} already holds a prior dataset; choose another folder")
+    td.memmap_(str(out / "data"))
+    from multifinger.atomic import atomic_write_json
+
+    atomic_write_json(out / PRIOR_META, meta)  # written last: a folder without it is an unfinished write
+    return out
+
+
+def load_prior(path: str | Path):
+    """The dataset of :func:`save_prior` as an in-memory TensorDict."""
+    from tensordict import TensorDict
+
+    p = Path(path)
+    if not (p / PRIOR_META).exists():
+        raise FileNotFoundError(f"{p} holds no finished prior dataset (expected {p / PRIOR_META})")
+    return TensorDict.load_memmap(str(p / "data")).to_tensordict()
+
+
+def prior_meta(path: str | Path) -> dict:
+    """The ``prior.json`` of a dataset folder."""
+    return json.loads((Path(path) / PRIOR_META).read_text())
