@@ -4,8 +4,8 @@ Episodes alternate between the random policy and the baseline synergy, over the 
 (episode ``2k`` and ``2k + 1`` run object ``k mod N`` with the evaluator's episode seed of repetition
 ``k div N``), all on one :class:`multifinger.task.PickPlaceTask`.  At every checkpoint (``--every``
 episodes, and after the warm-up) the table gets the process's resident memory (``/proc/self/statm``),
-its open file descriptors (``/proc/self/fd``) and the median time of ``task.reset`` since the last
-checkpoint.  The last line printed is one JSON object:
+its open file descriptors (``/proc/self/fd``) and the median CPU time of ``task.reset`` since the last
+checkpoint (CPU time, not wall-clock, so that other jobs sharing the machine do not distort the comparison).  The last line printed is one JSON object:
 
 * ``rss_growth_mb``, ``fd_growth``: last checkpoint minus the one after the ``--warmup`` episodes;
 * ``first_window_reset_s``, ``last_window_reset_s``: median reset time of the first window after the
@@ -64,7 +64,7 @@ def verdict(rss_growth_mb: float, fd_growth: int, first_reset_s: float, last_res
 
 
 class ResetTimer:
-    """Wraps ``task.reset`` (as an instance attribute) and records the duration of every call."""
+    """Wraps ``task.reset`` (as an instance attribute) and records the CPU time of every call."""
 
     def __init__(self, task) -> None:
         self._reset = task.reset
@@ -72,11 +72,11 @@ class ResetTimer:
         task.reset = self
 
     def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU time of this process: other jobs on the machine do not change it
         try:
             return self._reset(*args, **kwargs)
         finally:
-            self.durations_s.append(time.perf_counter() - t0)
+            self.durations_s.append(time.process_time() - t0)
 
 
 def soak(episodes: int, every: int, warmup: int, planner: str) -> dict:

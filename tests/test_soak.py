@@ -53,16 +53,22 @@ def test_proc_readouts_see_an_allocation_and_open_files(tmp_path):
     assert soak.open_fds() == before_fds
 
 
-def test_reset_timer_wraps_the_instance_and_keeps_results():
+def test_reset_timer_wraps_the_instance_and_counts_cpu_time():
     class Task:
         def reset(self, object_id, seed=None):
-            time.sleep(0.02)
+            if seed is None:  # waiting costs no CPU time
+                time.sleep(0.05)
+            else:  # computing does
+                t0 = time.process_time()
+                while time.process_time() - t0 < 0.03:
+                    pass
             return object_id, seed
 
     task = Task()
     timer = soak.ResetTimer(task)
     assert task.reset(3, seed=7) == (3, 7) and task.reset(4) == (4, None)
-    assert len(timer.durations_s) == 2 and all(0.015 < d < 1.0 for d in timer.durations_s)
+    busy, idle = timer.durations_s
+    assert 0.025 < busy < 1.0 and idle < 0.01
 
 
 @pytest.mark.parametrize("argv, expected", [
