@@ -30,8 +30,12 @@ __all__ = ["build_parser", "main", "parse_key_values", "register"]
 # ------------------------------------------------------------------ evaluate
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
+    from multifinger.config import config_diff
 
-    kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.task_set, "--task-set")
+    kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.set, "--set")
+    if "planner" in overrides:
+        raise ValueError(f"--set planner={overrides['planner']!r}: the planner of an evaluation is --planner")
+    task_config_from_overrides(overrides, planner=args.planner)  # every --set value, checked
     if args.checkpoint:
         kwargs["checkpoint"] = args.checkpoint
     build_policy(args.policy, kwargs)  # name, keywords and checkpoint, checked before any episode runs
@@ -39,11 +43,12 @@ def _evaluate(args: argparse.Namespace) -> None:
         from agents.learned import checkpoint_task_overrides
 
         overrides = {**checkpoint_task_overrides(args.checkpoint), **overrides}  # the run's own episode settings
-    task_config_from_overrides(overrides, planner=args.planner)
+    task = task_config_from_overrides(overrides, "the checkpoint's run config, then --set", planner=args.planner)
+    overrides = config_diff(task, task_config_from_overrides({}, planner=args.planner))  # one spelling per setting
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
                     base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
     if overrides:
-        print(f"episode settings (the checkpoint's training run, then --task-set): {overrides}")
+        print(f"episode settings (the checkpoint's training run, then --set): {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
 
@@ -108,8 +113,9 @@ def register(sub) -> None:
                    help="checkpoint of a learned policy (needed by sac, masac, isac)")
     e.add_argument("--policy-arg", action="append", type=key_value, metavar="KEY=VALUE",
                    help="keyword argument of the policy, e.g. close_command_rad=0.4 for the baseline (repeatable)")
-    e.add_argument("--task-set", action="append", type=key_value, metavar="KEY=VALUE",
-                   help="episode setting, dotted for nested ones, e.g. residual.latch_pose=false (repeatable)")
+    e.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE",
+                   help="episode setting of multifinger.task.TaskConfig, dotted for nested ones, e.g. "
+                        "residual.latch_pose=false (repeatable; after the checkpoint's own)")
     e.add_argument("--out", type=output_folder, required=True, help="output folder (resumes a matching evaluation)")
     e.set_defaults(func=_evaluate)
 

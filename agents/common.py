@@ -6,11 +6,13 @@
 * :func:`save_checkpoint` / :func:`load_checkpoint` — atomic writes (temp file, then ``os.replace``)
   and loads that fail with a message naming the file and what did not match;
 * :func:`seed_everything`, :func:`rng_state`, :func:`set_rng_state` — Python, NumPy and torch RNGs;
-* :class:`TrainConfig` — the fields every trainer has (units and sources in the comments), and
-  :func:`config_from_args`, which builds one from ``multifinger train``'s arguments and refuses a
-  setting the algorithm does not have.
+* :class:`TrainConfig` — one training run as one typed tree: the fields every trainer has (units and
+  sources in the comments) with the episodes' :class:`~multifinger.task.TaskConfig` as ``task``, and
+  :func:`config_from_args`, which builds one from ``multifinger train``'s config file and ``--set``
+  settings and refuses a setting the algorithm does not have.
 
-Only torch is imported at module level; TorchRL stays in the trainers (it takes seconds to import).
+Only torch (and the simulation core's configs) are imported at module level; TorchRL stays in the trainers
+(it takes seconds to import).
 """
 
 from __future__ import annotations
@@ -18,19 +20,21 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import math
 import os
 import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, ClassVar, Iterable, Sequence
 
 import numpy as np
 import torch
 from torch import nn
 
 from multifinger.atomic import atomic_write
+from multifinger.task import TaskConfig
 
 LOG_STD_MIN = -20.0  # SB2 sac/policies.py: LOG_STD_MIN
 LOG_STD_MAX = 2.0  # SB2 sac/policies.py: LOG_STD_MAX
@@ -174,33 +178,23 @@ def residual_phi(action: np.ndarray, obs: np.ndarray, half_range_rad: float) -> 
 
 
 # ------------------------------------------------------------------ configuration
-# TaskConfig fields that TrainConfig sets from its own fields (TaskConfig name → TrainConfig name)
-_OWNED_TASK_FIELDS = {"planner": "planner", "max_steps": "episode_steps", "action_duration_s": "action_duration_s",
-                      "action_mode": "action_mode", "observe_phase": "observe_phase", "success_bonus": "success_bonus"}
-
-
 @dataclass
 class TrainConfig:
-    """Fields every trainer shares: the paper's where it gives them, SB2 SAC's defaults otherwise
-    (subclasses add the algorithm's own)."""
+    """One training run as one typed tree: the algorithm's settings (the paper's where it gives them, SB2 SAC's
+    defaults otherwise; each algorithm's subclass adds its own), the budget and seed, and the episodes' settings
+    as ``task`` (scene, reward, action map, observation, synergy: :class:`multifinger.task.TaskConfig`)."""
 
+    algos: ClassVar[tuple[str, ...]] = ()  # the values ``algo`` may take: each algorithm's config names its own
+    algo: str = ""  # the algorithm, as ``multifinger train --algo`` names it
     seed: int = 0
     total_steps: int = 20_000  # paper Sec. IV-B: "overall training conducted for 2×10^4 steps"
-    episode_steps: int = 50  # paper Sec. IV-B: 50 steps per episode (TaskConfig.max_steps)
     split: str = "train"  # paper Sec. IV-B: trained on the 100 training objects
-    planner: str = "ggcnn"  # paper Sec. IV-A: GG-CNN grasp plans in the observation
-    action_duration_s: float = 0.1  # ours (TaskConfig default): the paper does not give the time per step
-    reward_scale: float = 1.0  # ours: 1 = the paper's Eq. 9 unscaled (SB2 does not scale rewards)
-    action_mode: str = "absolute"  # paper Eq. 8 (TaskConfig.action_mode); "residual" = ours, on the synergy
-    observe_phase: bool = False  # ours (TaskConfig.observe_phase): t / max_steps appended to S
     train_mode: str = "train"  # paper: plain 50-step episodes; "place" (ours): the same 50 steps, then the scripted
     #                            carry and release, so training experiences the carry; "test": the test episodes
     #                            (freeze rule: a lift ends the episode early and forfeits Eq. 9's remaining rewards)
-    success_bonus: float = 0.0  # ours (TaskConfig.success_bonus): reward for a successful place; train_mode place/test
-    task_overrides: dict = field(default_factory=dict)  # further TaskConfig settings, dotted keys for nested ones
-    #   ({"scene.gripper.command_min_rad": 0.0}); they travel with the checkpoint into its evaluations
-    reward_w2_per_m: float | None = None  # ours: w2 of Eq. 9 per metre; None = RewardConfig's (1/m, the unit of
-    #                                       d_c is not stated in the paper); 100 would read w2 = 1 per cm
+    task: TaskConfig = field(default_factory=TaskConfig)  # the episodes: paper Sec. IV-B's 50 steps, GG-CNN plans,
+    #                                                       Eq. 8 actions, Eq. 9 reward (docs/learning.md)
+    reward_scale: float = 1.0  # ours: 1 = the paper's Eq. 9 unscaled (SB2 does not scale rewards)
     hidden: tuple[int, ...] = (64, 64)  # paper Sec. IV-B: two hidden layers of 64
     layer_norm: bool = True  # paper Sec. IV-B: "layer normalized version of this policy" (SB2 LnMlpPolicy)
     kt_scale: float = 1.0  # ours: κ, τ (1/m in S) multiplied by this before every net; 0.01 = 1/cm (no unit in paper)
@@ -215,103 +209,154 @@ class TrainConfig:
     target_update_interval: int = 1  # SB2 SAC default: soft update after every gradient step
     alpha_init: float = 0.1  # paper Sec. IV-B: entropy coefficient learned, initial value 0.1 (SB2 'auto_0.1')
     target_entropy: float | None = None  # SB2 default 'auto' = −dim(A) (None here means auto; per agent in MASAC)
-    checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of episode_steps)
+    checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of task.max_steps)
     save_buffer: bool = True  # ours: store the replay buffer's filled part in checkpoints (exact resume)
     num_threads: int = 1  # ours: torch threads (one core per run; one thread keeps a run bit-reproducible)
     progress: bool = True  # ours: tqdm bar with the live episode reward
 
     def __post_init__(self) -> None:
+        if self.algo not in self.algos:
+            raise ValueError(f"{type(self).__name__}.algo must be one of {list(self.algos)}, got {self.algo!r}")
+        if not isinstance(self.task, TaskConfig):
+            raise ValueError(f"task must be a multifinger.task.TaskConfig, got {type(self.task).__name__}")
         if self.train_mode not in ("train", "place", "test"):
             raise ValueError(f"train_mode must be 'train', 'place' or 'test', got {self.train_mode!r}")
-        if self.checkpoint_every <= 0 or self.checkpoint_every % self.episode_steps:
-            raise ValueError(f"checkpoint_every ({self.checkpoint_every}) must be a positive multiple of episode_steps "
-                             f"({self.episode_steps}) so that checkpoints fall on episode ends")
-        if self.success_bonus and self.train_mode == "train":
-            raise ValueError(f"success_bonus={self.success_bonus} needs train_mode 'place' or 'test' (only those "
-                             "episodes run the scripted place that decides success)")
-        if self.task_overrides:
-            clash = sorted(k for k in self.task_overrides if k.partition(".")[0] in _OWNED_TASK_FIELDS)
-            if clash:
-                raise ValueError(f"task_overrides {clash} are settings of the training config itself: use its "
-                                 f"own fields/flags ({', '.join(_OWNED_TASK_FIELDS.values())})")
-            self.task_config()  # unknown or invalid settings fail here, not in the middle of a run
+        if self.checkpoint_every <= 0 or self.checkpoint_every % self.task.max_steps:
+            raise ValueError(f"checkpoint_every ({self.checkpoint_every}) must be a positive multiple of task.max_steps "
+                             f"({self.task.max_steps}) so that checkpoints fall on episode ends")
+        if self.task.success_bonus and self.train_mode == "train":
+            raise ValueError(f"task.success_bonus={self.task.success_bonus} needs train_mode 'place' or 'test' (only "
+                             "those episodes run the scripted place that decides success)")
 
     def to_dict(self) -> dict:
-        """A JSON-able copy."""
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
+        """The whole tree as JSON-able values (what ``config.json`` and checkpoints hold)."""
+        from multifinger.config import to_plain
 
-    def task_config(self, **kw):
-        """The training episodes' :class:`~multifinger.task.TaskConfig` (``kw``: further fields), with Eq. 9's
-        w2 from ``reward_w2_per_m`` when it is set."""
-        from multifinger.config import apply_overrides
-        from multifinger.reward import RewardConfig
-        from multifinger.task import TaskConfig
+        return to_plain(self)
 
-        if self.reward_w2_per_m is not None:
-            kw.setdefault("reward", RewardConfig(w2=self.reward_w2_per_m))
-        base = TaskConfig(**{task: getattr(self, own) for task, own in _OWNED_TASK_FIELDS.items()}, **kw)
-        return apply_overrides(base, self.task_overrides) if self.task_overrides else base
+    def task_config(self) -> TaskConfig:
+        """The training episodes' :class:`~multifinger.task.TaskConfig` (``task``)."""
+        return self.task
+
+
+# The flat layout of run configs written before the episode settings became the ``task`` tree (the run folders
+# under results/): its top-level name → the key under ``task``
+_FLAT_TASK_KEYS = {"planner": "planner", "episode_steps": "max_steps", "action_duration_s": "action_duration_s",
+                   "action_mode": "action_mode", "observe_phase": "observe_phase", "success_bonus": "success_bonus",
+                   "reward_w2_per_m": "reward.w2"}
+# Settings of a run's episodes that an evaluation of it does not take over: the planner is the evaluation's own
+# (``multifinger evaluate --planner``); Eq. 9's weights and the success bonus change rewards, never an episode's
+# course or its success
+_NOT_EVALUATED = ("planner", "reward", "success_bonus")
+
+
+def upgrade_config(data: dict, cls: type | None = None) -> dict:
+    """A saved run config in this version's layout, the episode settings under ``task``.
+
+    The flat layout kept them at the top level (``episode_steps`` for ``task.max_steps``, ``reward_w2_per_m``
+    for ``task.reward.w2``, null meaning RewardConfig's w2) with further ones as dotted keys in ``task_overrides``,
+    and recorded settings an algorithm lacks as null: with ``cls``, those nulls are dropped.
+    """
+    if "task" in data:
+        return dict(data)
+    names = {f.name for f in dataclasses.fields(cls)} if cls is not None else set(data)
+    out: dict = {}
+    task: dict = {}
+    for key, value in data.items():
+        if key in _FLAT_TASK_KEYS:
+            if value is not None:
+                task[_FLAT_TASK_KEYS[key]] = value
+        elif key == "task_overrides":
+            task.update(value or {})
+        elif value is not None or key in names:
+            out[key] = value
+    return {**out, "task": task}
 
 
 def task_overrides_from_config(config: dict) -> dict:
-    """The evaluator's ``EvalSpec.task_overrides`` that reproduce a run's episode settings (its saved config)."""
-    from multifinger.task import TaskConfig
+    """The evaluator's ``EvalSpec.task_overrides`` that give its episodes a run's own settings: where the run's
+    ``task`` (from its saved config, in either layout) differs from TaskConfig's defaults, as dotted keys, less
+    the settings an evaluation does not take over (planner, reward, success bonus)."""
+    from multifinger.config import build_config, config_diff
 
-    default = TaskConfig()
-    out = {}
-    for name in ("action_duration_s", "action_mode", "observe_phase"):
-        if name in config and config[name] != getattr(default, name):
-            out[name] = config[name]
-    out.update(config.get("task_overrides") or {})
-    return out
+    task = build_config(TaskConfig, [("the run's config", upgrade_config(config)["task"])])
+    return {k: v for k, v in config_diff(task, TaskConfig()).items() if k.partition(".")[0] not in _NOT_EVALUATED}
 
 
-def config_from_dict(cls: type, data: dict) -> Any:
-    """Build dataclass ``cls`` from ``data``; unknown keys raise a ValueError naming them."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} fields {unknown}; known: {sorted(names)}")
-    kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
-    return cls(**kw)
+def config_from_dict(cls: type, data: dict, source: str = "config") -> Any:
+    """Build the config ``cls`` from a saved config (either layout: :func:`upgrade_config`); an unknown key or a
+    wrong type raises a ValueError naming it (``source`` names where ``data`` came from)."""
+    from multifinger.config import build_config
+
+    return build_config(cls, [(source, upgrade_config(data, cls))])
 
 
-# Attributes of the ``multifinger train`` namespace that carry a setting (agents/train_cli.py), each with the
-# value it has when its flag is not given.  A flag is passed on only when given, so an algorithm without
-# that setting refuses it instead of recording a value it never reads.
-_ARG_UNSET: dict[str, Any] = {
-    "total_steps": None, "action_duration_s": None, "action_mode": None, "observe_phase": None, "train_mode": None,
-    "success_bonus": None, "actor_init_log_std": None, "actor_warmup_steps": None, "target_entropy": None,
-    "reward_scale": None, "reward_w2_per_m": None, "kt_scale": None, "phi_half_range_rad": None,
-    "checkpoint_every": None, "share_fingers": True, "full_observation": False,
-}
+def resumed_run_config(args: Any) -> dict | None:
+    """The saved ``config.json`` of the run that ``multifinger train --resume`` continues (None without one)."""
+    path = Path(args.out) / "config.json"
+    if not getattr(args, "resume", False) or not path.is_file():
+        return None
+    return json.loads(path.read_text())
 
 
-def config_from_args(cls: type, args: Any, name: str, **fixed: Any) -> Any:
-    """A ``cls`` config from the ``multifinger train`` arguments (``fixed``: further fields).
+def command_line_settings(args: Any) -> list[tuple[str, dict]]:
+    """The settings of a ``multifinger train`` command line after the resumed run's own, in the order they
+    apply: the ``--config`` file, then ``--set`` items with the shorthands ``--seed``, ``--steps`` and
+    ``--no-progress`` (a setting given twice among those is refused)."""
+    from multifinger.cli import split_key_value
+    from multifinger.config import load_settings
 
-    A given flag whose setting ``cls`` does not have raises a ValueError naming it and the algorithm ``name``.
+    layers = [(args.config, load_settings(args.config))] if getattr(args, "config", None) else []
+    given: dict[str, Any] = {}
+    for item in getattr(args, "set", None) or []:
+        key, value = split_key_value(item)
+        if key in given:
+            raise ValueError(f"--set {key} is given twice ({given[key]!r} and {value!r})")
+        given[key] = value
+    for key, value, flag in (("seed", getattr(args, "seed", None), "--seed"),
+                             ("total_steps", getattr(args, "total_steps", None), "--steps"),
+                             ("progress", False if getattr(args, "no_progress", False) else None, "--no-progress")):
+        if value is not None:
+            if key in given:
+                raise ValueError(f"{flag} and --set {key}={given[key]!r} both set {key}: give it once")
+            given[key] = value
+    return layers + [("--set", given)]
+
+
+def algorithm_name(args: Any, known: Sequence[str]) -> str:
+    """The algorithm of a ``multifinger train`` command line: ``--algo``, the ``algo`` of the ``--config`` file,
+    of ``--set`` or of the resumed run; every one of them that names an algorithm must name the same."""
+    named = [("--algo", args.algo)] if getattr(args, "algo", None) else []
+    saved = resumed_run_config(args)
+    if saved and saved.get("algo"):
+        named.append((f"the resumed run's {Path(args.out) / 'config.json'}", saved["algo"]))
+    for source, settings in command_line_settings(args):
+        if "algo" in settings:
+            named.append((source, settings["algo"]))
+    if not named:
+        raise ValueError(f"no algorithm given: pass --algo ({', '.join(known)}) or a --config file with 'algo: NAME'")
+    if len({name for _, name in named}) > 1:
+        raise ValueError("the algorithm is given as " + ", ".join(f"{n!r} by {src}" for src, n in named)
+                         + ": name one")
+    source, name = named[0]
+    if name not in known:
+        raise ValueError(f"unknown algorithm {name!r} (from {source}); expected one of {', '.join(known)}")
+    return name
+
+
+def config_from_args(cls: type, args: Any, name: str) -> Any:
+    """The ``cls`` config of algorithm ``name`` from ``multifinger train``'s arguments (``--config``, ``--set``,
+    ``--seed``, ``--steps``, ``--no-progress``; with ``--resume``, on top of the run's saved config).
+
+    A setting ``cls`` does not have, or a value of the wrong type, raises a ValueError naming it and the type.
     """
-    kw: dict[str, Any] = {"seed": args.seed, "planner": args.planner, **fixed}
-    for attr, unset in _ARG_UNSET.items():
-        v = getattr(args, attr, unset)
-        if v is not None and v != unset:
-            kw[attr] = v
-    if getattr(args, "task_set", None):
-        from multifinger.cli import parse_key_values
+    from multifinger.config import build_config
 
-        kw["task_overrides"] = parse_key_values(args.task_set, "--task-set")
-    if getattr(args, "no_save_buffer", False):
-        kw["save_buffer"] = False
-    if getattr(args, "no_progress", False):
-        kw["progress"] = False
-    names = {f.name for f in dataclasses.fields(cls)}
-    unused = [f"{k}={v!r}" for k, v in kw.items() if k not in names]
-    if unused:
-        raise ValueError(f"{name} does not use {', '.join(unused)}: not a setting of {cls.__name__}")
-    return config_from_dict(cls, kw)
+    layers = [("--algo", {"algo": name})]
+    saved = resumed_run_config(args)
+    if saved is not None:
+        layers.append((str(Path(args.out) / "config.json"), upgrade_config(saved, cls)))
+    return build_config(cls, layers + command_line_settings(args))
 
 
 # ------------------------------------------------------------------ seeding

@@ -58,16 +58,15 @@ GROUPS: dict[str, list[str]] = {"wrist": [WRIST], "finger": list(FINGERS)}  # To
 class MASACConfig(TrainConfig):
     """TrainConfig (the paper's and SB2's settings) plus the multi-agent choices."""
 
+    algos = ALGOS
     algo: str = "masac"  # ours: "masac" (critics on S + joint action) or "isac" (own observation + own action)
     share_fingers: bool = True  # ours: one actor/critic for the four fingers (True) or one per finger
     full_observation: bool = False  # ours: every agent observes the whole S (soft_grasp_v0 option)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown multi-agent algorithm {self.algo!r}; expected one of {list(ALGOS)}")
-        if self.observe_phase:  # observation_slots() and the evaluator's policy know no phase slot
-            raise ValueError("observe_phase=True is supported by single-agent SAC only, not by masac/isac")
+        if self.task.observe_phase:  # observation_slots() and the evaluator's policy know no phase slot
+            raise ValueError("task.observe_phase=True is supported by single-agent SAC only, not by masac/isac")
 
 
 # ====================================================================== 2. observation slots
@@ -310,9 +309,9 @@ def load_actors(path: str | Path) -> tuple[dict[str, nn.Module], dict]:
 
 
 def config_from_args(args) -> MASACConfig:
-    """A :class:`MASACConfig` from the ``multifinger train --algo masac|isac`` arguments (a flag of single-agent
+    """A :class:`MASACConfig` from the ``multifinger train --algo masac|isac`` arguments (a setting of single-agent
     SAC only is refused)."""
-    return _config_from_args(MASACConfig, args, args.algo, algo=args.algo)
+    return _config_from_args(MASACConfig, args, args.algo)
 
 
 def main_from_args(args) -> None:

@@ -16,6 +16,7 @@ TorchRL's v2 loss used here bootstraps from twin target Q-nets instead).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +39,8 @@ CHECKPOINT_KIND = "sac"
 class SACConfig(TrainConfig):
     """TrainConfig (the paper's and SB2's settings) plus the single-agent options."""
 
+    algos = ("sac",)
+    algo: str = "sac"
     phi_half_range_rad: float | None = None  # ours: None = Eq. 8's absolute φ ∈ [0, π/2]; a value makes
     #                                          φ = best grasp's wrist yaw + a1 · this (a residual on the plan)
     actor_init_log_std: float | None = None  # ours: None = PyTorch's default init; a value zero-initialises the
@@ -50,6 +53,10 @@ class SACConfig(TrainConfig):
     prior_data: str | None = None  # ours: a prior dataset folder (agents/prior.py); then ``prior_ratio`` of every batch
     #                                is drawn from it and the rest from the online buffer (RLPD's symmetric sampling)
     prior_ratio: float = 0.5  # RLPD (Ball et al. 2023): half of each batch from the prior data
+    noise_correlation: float = 0.0  # ours: 0 = SAC's independent sample each step; ρ in (0, 1) = the policy's
+    #                                 Gaussian noise follows an AR(1) process within an episode, ε_t = ρ ε_{t-1} +
+    #                                 √(1-ρ²) ξ_t (unit variance, like Ornstein-Uhlenbeck noise), so that exploring
+    #                                 does not shake a held object loose with a new random command every 0.1 s
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -57,6 +64,8 @@ class SACConfig(TrainConfig):
             raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
         if not 0.0 < self.prior_ratio < 1.0:
             raise ValueError(f"prior_ratio must lie in (0, 1), got {self.prior_ratio}")
+        if not 0.0 <= self.noise_correlation < 1.0:
+            raise ValueError(f"noise_correlation must lie in [0, 1), got {self.noise_correlation}")
 
 
 # ====================================================================== 2. environment
@@ -181,6 +190,7 @@ class SAC(Algorithm):
         self.target_updaters = [updater]
         self.prior = None if cfg.prior_data is None else load_prior_for(cfg, self.env)
         self.prior_ratio = cfg.prior_ratio
+        self._noise = None  # the AR(1) exploration noise of the episode in progress (noise_correlation > 0)
         self.meta = {"algo": "sac", "obs_dim": self.env.observation_spec["observation"].shape[-1],
                      "act_dim": self.env.action_spec.shape[-1], "hidden": list(cfg.hidden),
                      "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale,
@@ -191,8 +201,19 @@ class SAC(Algorithm):
         return self.raw_env.np_random
 
     def act(self, td):
-        """A sample of the squashed Gaussian policy."""
-        return self.actor(td)
+        """A sample of the squashed Gaussian policy: tanh(μ + σ ε), ε independent each step or AR(1) within an
+        episode (``noise_correlation``)."""
+        rho = self.cfg.noise_correlation
+        if rho == 0.0:
+            return self.actor(td)
+        loc, scale = self.body(td["observation"])
+        xi = torch.randn_like(loc)
+        if self._noise is None or bool(td["is_init"].any()):  # a new episode: a fresh unit-variance draw
+            self._noise = xi
+        else:
+            self._noise = rho * self._noise + math.sqrt(1.0 - rho * rho) * xi
+        td["action"] = torch.tanh(loc + scale * self._noise)
+        return td
 
     def loss(self, batch, step: int):
         """The critics' loss, plus the actor's and α's once ``actor_warmup_steps`` have passed."""
@@ -232,7 +253,7 @@ def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:
 
 
 def config_from_args(args) -> SACConfig:
-    """A :class:`SACConfig` from the ``multifinger train`` arguments (a multi-agent flag is refused)."""
+    """A :class:`SACConfig` from the ``multifinger train`` arguments (a setting of the multi-agent SACs is refused)."""
     return _config_from_args(SACConfig, args, "sac")
 
 

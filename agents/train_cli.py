@@ -1,12 +1,16 @@
 """``multifinger train``: one sub-command for every RL algorithm of the project.
 
+A training run is one typed config (the algorithm's dataclass, e.g. :class:`agents.sac.SACConfig`, with
+the episodes' :class:`multifinger.task.TaskConfig` as ``task``).  The command line builds it from the
+dataclass defaults, then a YAML file (``--config``, e.g. one of the recipes in ``configs/``), then
+dotted ``--set KEY=VALUE`` settings and the shorthands ``--seed``, ``--steps`` and ``--no-progress``
+(:func:`agents.common.config_from_args`); with ``--resume``, the run's own ``config.json`` comes first.
+
 Algorithms are looked up in :data:`ALGOS`, name → ``"module:function"``; the function receives the
-parsed ``argparse.Namespace``.  Entries are strings so that ``multifinger --help`` does not import
-torch/TorchRL.  To add an algorithm (e.g. the multi-agent SACs), add a line to ``ALGOS`` or call
-:func:`register_algo` before :func:`register` runs; algorithm-specific flags go in
-:data:`EXTRA_ARGS` (name → callable adding arguments to the parser).  When the function's module
-also defines ``config_from_args(args)``, it is called first, so that a bad setting is refused (one
-line, exit status 2) before anything is trained or written.
+parsed ``argparse.Namespace``, and its module defines ``config_from_args(args)``, which builds the
+config (a bad setting is refused in one line, exit status 2, before anything is trained or written).
+Entries are strings so that ``multifinger --help`` does not import torch/TorchRL.  To add an algorithm,
+add a line to ``ALGOS`` or call :func:`register_algo` before :func:`register` runs.
 """
 
 from __future__ import annotations
@@ -14,23 +18,21 @@ from __future__ import annotations
 import argparse
 import importlib
 from collections.abc import Callable
+from pathlib import Path
 
-from multifinger.cli import (PLANNERS, finite_float, key_value, non_negative_int, output_folder, parse_key_values,
-                             positive_float, positive_int, task_config_from_overrides)
+from multifinger.cli import Parser, key_value, non_negative_int, output_folder, positive_int
 
 ALGOS: dict[str, str] = {
     "sac": "agents.sac:main_from_args",
-    # "masac": "agents.masac:main_from_args",  # added by the multi-agent SAC module
-    # "isac": "agents.masac:main_from_args",
+    "masac": "agents.masac:main_from_args",
+    "isac": "agents.masac:main_from_args",
 }
-EXTRA_ARGS: dict[str, Callable[[argparse.ArgumentParser], None]] = {}
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"  # the recipes: one YAML file per documented run
 
 
-def register_algo(name: str, target: str, add_args: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
-    """Make ``--algo name`` run ``target`` ("module:function"); ``add_args`` adds its own flags."""
+def register_algo(name: str, target: str) -> None:
+    """Make ``--algo name`` run ``target`` ("module:function"; the module defines ``config_from_args(args)``)."""
     ALGOS[name] = target
-    if add_args is not None:
-        EXTRA_ARGS[name] = add_args
 
 
 def resolve(name: str) -> Callable[[argparse.Namespace], None]:
@@ -41,69 +43,70 @@ def resolve(name: str) -> Callable[[argparse.Namespace], None]:
     return getattr(importlib.import_module(module), func)
 
 
+def config_file(text: str) -> str:
+    """A YAML file of settings: a path, or the name of a recipe in ``configs/`` (``paper-sac`` or ``paper-sac.yaml``)."""
+    for path in (Path(text), CONFIGS / text, CONFIGS / f"{text}.yaml"):
+        if path.is_file():
+            return str(path)
+    recipes = ", ".join(sorted(p.stem for p in CONFIGS.glob("*.yaml")))
+    raise argparse.ArgumentTypeError(f"{text!r} is no file and no recipe in {CONFIGS}; the recipes: {recipes}")
+
+
+def _with_algo(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` with ``algo`` set: ``--algo`` or the algorithm its config file or resumed run names."""
+    from agents.common import algorithm_name
+
+    args.algo = algorithm_name(args, sorted(ALGOS))
+    return args
+
+
 def _train(args: argparse.Namespace) -> None:
-    task_config_from_overrides(parse_key_values(args.task_set, "--task-set"))  # every --task-set value, checked
-    resolve(args.algo)(args)
+    resolve(_with_algo(args).algo)(args)
 
 
-# Numeric settings of the training configuration: flag, config field, value check, help (unset: the config's default).
-_TUNING_FLAGS = [
-    ("--action-duration", "action_duration_s", positive_float, "seconds each action is held (unset: 0.1; the paper does not say)"),
-    ("--success-bonus", "success_bonus", finite_float,
-     "reward added when the scripted place succeeds (ours; needs --train-mode place|test; unset: 0)"),
-    ("--actor-init-log-std", "actor_init_log_std", finite_float,
-     "sac: zero the actor's output layer so it starts at μ = 0 with σ = e^this (ours; residual RL)"),
-    ("--actor-warmup-steps", "actor_warmup_steps", non_negative_int,
-     "sac: env steps before the actor and α start learning (critics learn from the start; unset: 0)"),
-    ("--target-entropy", "target_entropy", finite_float, "sac: SAC's target entropy (unset: −dim A = −6, SB2's 'auto')"),
-    ("--reward-scale", "reward_scale", positive_float, "multiply Eq. 9 rewards before learning (unset: 1)"),
-    ("--reward-w2", "reward_w2_per_m", finite_float, "w2 of Eq. 9 per metre (unset: 1; 100 = 1 per cm)"),
-    ("--kt-scale", "kt_scale", positive_float, "factor on κ, τ before the networks (unset: 1 = 1/m; 0.01 = 1/cm)"),
-    ("--phi-residual", "phi_half_range_rad", positive_float,
-     "make φ a residual of ± this many rad around the best grasp's wrist yaw (unset: Eq. 8's absolute φ)"),
-    ("--checkpoint-every", "checkpoint_every", positive_int, "env steps between checkpoints (unset: 1000)"),
-]
+def build_run_config(argv: list[str]):
+    """The config that ``multifinger train *argv`` would train, built and checked; nothing is trained or written.
+
+    Recipes (``scripts/``) and tests read a recipe's settings through it, from the very command line they run.
+    """
+    args = _with_algo(build_parser().parse_args(argv))
+    module = ALGOS[args.algo].partition(":")[0]
+    return importlib.import_module(module).config_from_args(args)
+
+
+def add_arguments(t: argparse.ArgumentParser) -> None:
+    """The options of ``multifinger train`` (every other setting is a ``--set`` key of the run config)."""
+    t.add_argument("--algo", choices=sorted(ALGOS), default=None,
+                   help="algorithm (unset: the 'algo' of --config, or of the resumed run)")
+    t.add_argument("--config", type=config_file, default=None, metavar="FILE",
+                   help="YAML file of settings, nested like the run config, e.g. configs/paper-sac.yaml (a recipe "
+                        "of configs/ may be named without the folder: paper-sac)")
+    t.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE",
+                   help="a setting of the run config, dotted for nested ones, after --config: e.g. gradient_steps=4, "
+                        "task.reward.w2=100, task.action_mode=episode, share_fingers=false (repeatable)")
+    t.add_argument("--seed", type=non_negative_int, default=None, metavar="S",
+                   help="seed of the environment, networks and replay (--set seed=S; unset: the config's, 0)")
+    t.add_argument("--steps", dest="total_steps", type=positive_int, default=None, metavar="N",
+                   help="env steps (--set total_steps=N; unset: the config's, the paper's 20000)")
+    t.add_argument("--out", type=output_folder, required=True, help="run folder (config.json, CSV, TensorBoard, "
+                   "checkpoints)")
+    t.add_argument("--resume", action="store_true",
+                   help="continue OUT/checkpoint.pt with OUT/config.json's settings (--steps may extend it)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar (--set progress=false)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """A stand-alone parser of ``multifinger train``'s options."""
+    p = Parser(prog="multifinger train")
+    add_arguments(p)
+    return p
 
 
 def register(sub) -> None:
     """Add ``train`` to the ``multifinger`` sub-command parser."""
     t = sub.add_parser("train", help="train an RL agent on SoftGrasp (paper Sec. IV-B)",
-                       description="Train an RL agent on SoftGrasp (paper Sec. IV-B); --resume continues a run.")
-    t.add_argument("--algo", required=True, choices=sorted(ALGOS), help="algorithm")
-    t.add_argument("--seed", type=non_negative_int, default=0, help="seed of the environment, networks and replay")
-    t.add_argument("--steps", dest="total_steps", type=positive_int, default=None,
-                   help="env steps (unset: the algorithm's default, the paper's 20000)")
-    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    t.add_argument("--planner", default="ggcnn", choices=PLANNERS, help="grasp planner of the episodes")
-    t.add_argument("--action-mode", dest="action_mode", choices=["absolute", "residual"], default=None,
-                   help="absolute = paper Eq. 8 (unset: absolute); residual = the action perturbs the baseline synergy "
-                        "(ours, multifinger.task.ResidualConfig)")
-    t.add_argument("--observe-phase", dest="observe_phase", action="store_const", const=True, default=None,
-                   help="append the episode phase t / 50 to the observation (ours; useful with --action-mode residual)")
-    t.add_argument("--train-mode", dest="train_mode", choices=["train", "place", "test"], default=None,
-                   help="train = the paper's plain 50-step episodes (unset: train); place = the same, then the scripted "
-                        "carry and release (ours); test = the test episodes with the freeze rule (ours)")
-    for flag, dest, kind, text in _TUNING_FLAGS:
-        t.add_argument(flag, dest=dest, type=kind, default=None, help=text)
-    t.add_argument("--task-set", dest="task_set", action="append", type=key_value, metavar="KEY=VALUE",
-                   help="any other episode setting of multifinger.task.TaskConfig, dotted for nested ones, e.g. "
-                        "scene.gripper.command_min_rad=0 (repeatable; evaluations of the run use it too)")
-    t.add_argument("--no-save-buffer", action="store_true", help="leave the replay buffer out of checkpoints")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--out", type=output_folder, required=True, help="run folder (CSV, TensorBoard, checkpoints)")
-    for add in EXTRA_ARGS.values():
-        add(t)
+                       description="Train an RL agent on SoftGrasp (paper Sec. IV-B). The run's settings: the "
+                                   "algorithm's defaults (the paper's), then --config FILE, then --set KEY=VALUE; "
+                                   "OUT/config.json records them all. --resume continues a run.")
+    add_arguments(t)
     t.set_defaults(func=_train)
-
-
-# ---- the multi-agent SACs (agents/masac.py); their flags are defined here so that --help imports no torch
-def _multiagent_args(parser: argparse.ArgumentParser) -> None:
-    """Flags of ``--algo masac|isac`` (the other algorithms refuse them)."""
-    parser.add_argument("--share-fingers", dest="share_fingers", action=argparse.BooleanOptionalAction, default=True,
-                        help="masac/isac: one actor and critic for the four fingers, or one per finger")
-    parser.add_argument("--full-observation", action="store_true",
-                        help="masac/isac: every agent observes the whole S instead of its own slice")
-
-
-register_algo("masac", "agents.masac:main_from_args", _multiagent_args)
-register_algo("isac", "agents.masac:main_from_args")  # the same flags (registered once, with masac)

@@ -40,8 +40,8 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 import torch
 
-from agents.common import (CheckpointError, RunLogger, TrainConfig, load_checkpoint, load_state_checked, rng_state,
-                           save_checkpoint, seed_everything, set_rng_state, truncate_csv)
+from agents.common import (CheckpointError, RunLogger, TrainConfig, config_from_dict, load_checkpoint, load_state_checked,
+                           rng_state, save_checkpoint, seed_everything, set_rng_state, truncate_csv)
 from multifinger.atomic import atomic_write_json
 
 CHECKPOINT_NAME = "checkpoint.pt"  # latest resumable state
@@ -138,12 +138,23 @@ def _check_resumable(data: dict, src: Path, meta: dict, cfg: TrainConfig) -> Non
            if saved_meta.get(k) != v]
     if bad:
         raise CheckpointError(f"checkpoint {src} is incompatible with this run: " + "; ".join(bad))
-    now = cfg.to_dict()
-    saved = {**type(cfg)().to_dict(), **data["config"]}  # a setting newer than the checkpoint counts as its default
+    now = _flat(cfg.to_dict())
+    saved = _flat(config_from_dict(type(cfg), data["config"]).to_dict())  # either layout; newer settings at defaults
     bad = [f"{k}: checkpoint {saved.get(k)!r} vs run {now[k]!r}" for k in now
            if k not in RESUMABLE_FIELDS and saved.get(k) != now[k]]
     if bad:
         raise CheckpointError(f"checkpoint {src} was written with other settings: " + "; ".join(bad))
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """A nested config dict as dotted keys."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float]:

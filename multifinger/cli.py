@@ -7,7 +7,7 @@ sub-commands that run policies; this module holds what every sub-command shares:
   exit status 2) and whose ``--help`` shows every default;
 * value checks for ``type=`` (:func:`positive_int`, :func:`object_id`, :func:`output_folder`, …),
   each refusing a bad value with a message naming it and what was expected;
-* :func:`parse_key_values` and :func:`task_config_from_overrides` for ``KEY=VALUE`` settings;
+* :func:`parse_key_values` and :func:`task_config_from_overrides` for ``--set KEY=VALUE`` settings;
 * :func:`register`, which adds ``bench`` and ``lift-test``.
 
 Heavy imports (PyBullet, torch) happen inside the sub-commands, so that ``--help`` starts fast.
@@ -16,7 +16,6 @@ Heavy imports (PyBullet, torch) happen inside the sub-commands, so that ``--help
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -167,46 +166,17 @@ def parse_key_values(items: list[str] | None, flag: str) -> dict:
 
 
 # ------------------------------------------------------------------ episode settings
-def _check_value_types(config, overrides: dict, prefix: str = "") -> None:
-    """Refuse an override whose value is not of its setting's kind (int, float, bool, text, list)."""
-    for key, value in overrides.items():
-        head, _, rest = key.partition(".")
-        if not any(f.name == head for f in dataclasses.fields(config)):
-            continue  # an unknown name: apply_overrides names it with the known ones
-        default = getattr(config, head)
-        if rest:
-            if dataclasses.is_dataclass(default):
-                _check_value_types(default, {rest: value}, f"{prefix}{head}.")
-            continue
-        if isinstance(default, bool):
-            ok = isinstance(value, bool)
-        elif isinstance(default, (int, float)):
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-            ok = ok and (isinstance(value, int) or isinstance(default, float))
-        elif isinstance(default, (tuple, list)):
-            ok = isinstance(value, (tuple, list)) and len(value) == len(default)
-        elif isinstance(default, str):
-            ok = isinstance(value, str)
-        else:
-            ok = True  # nested configs and other objects: their own checks apply
-        if not ok:
-            raise ValueError(f"setting {prefix}{key}={json.dumps(value)}: expected {type(default).__name__} "
-                             f"like the default {json.dumps(default)}")
+def task_config_from_overrides(overrides: dict, source: str = "--set", **base):
+    """``TaskConfig(**base)`` with ``overrides`` (dotted keys) applied by :func:`multifinger.config.build_config`.
 
-
-def task_config_from_overrides(overrides: dict, **base):
-    """``TaskConfig(**base)`` with ``overrides`` applied (:func:`multifinger.config.apply_overrides`).
-
-    Every key must name a setting, every value must be of that setting's kind, and the result must
-    pass the configs' own checks; otherwise a ValueError names the setting.  Used by the command
-    line to refuse bad ``--task-set`` values before anything runs.
+    Every key must name a setting, every value must be of that setting's type, and the result must pass the
+    configs' own checks; otherwise a ValueError names the setting (and ``source``).  Used by the command line
+    to refuse bad ``--set`` values before anything runs.
     """
-    from multifinger.config import apply_overrides
+    from multifinger.config import build_config
     from multifinger.task import TaskConfig
 
-    config = TaskConfig(**base)
-    _check_value_types(config, overrides)
-    return apply_overrides(config, overrides)
+    return build_config(TaskConfig(**base), [(source, overrides)])
 
 
 # ------------------------------------------------------------------ physics-only sub-commands

@@ -10,13 +10,22 @@ Every number that shapes the physics lives here, so that an experiment is descri
   PyBullet measurements of the "lift rig" behind the engine and finger settings, the D435
   intrinsics;
 * "ours" — a choice of this project where the paper is silent, with the reason.
+
+The dataclasses are the one definition of every setting.  :func:`build_config` applies settings to them
+from YAML files (:func:`load_settings`) and dotted ``KEY=VALUE`` keys through OmegaConf structured
+configs, checking every key and value type; :func:`config_diff` and :func:`to_plain` write them back.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import types
+import typing
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from multifinger.camera import CameraIntrinsics
 
@@ -145,19 +154,161 @@ class SceneConfig:
             )
 
 
-def apply_overrides(config, overrides: dict):
-    """``dataclasses.replace`` with dotted keys for nested dataclasses ("residual.latch_pose": False)."""
-    top: dict = {}
-    nested: dict[str, dict] = {}
-    for key, value in overrides.items():
-        head, _, rest = key.partition(".")
-        if not any(f.name == head for f in dataclasses.fields(config)):
-            raise ValueError(f"unknown setting {key!r} for {type(config).__name__}; "
-                             f"known: {[f.name for f in dataclasses.fields(config)]}")
-        if rest:
-            nested.setdefault(head, {})[rest] = value
+# ------------------------------------------------------------------ settings: YAML files and dotted keys
+def build_config(schema, layers: Iterable[tuple[str, Mapping]]):
+    """An instance of the dataclass ``schema`` (a type, or an instance whose values are the base) with the
+    settings of ``layers`` applied in order.
+
+    Each layer is ``(source, settings)``: ``source`` names it in errors (a file, ``--set``); ``settings`` is a
+    mapping nested like the dataclasses, with dotted keys allowed at any level (``{"residual.latch_pose": False}``).
+    OmegaConf merges every value onto the structured schema and converts it to its field's type (an int where
+    a float is declared, a list where a tuple is); then the dataclasses are built from the result, so their own
+    ``__post_init__`` checks run on the merged settings.  A key that names no setting, or a value its field
+    cannot hold (a bool field takes only true/false), raises a ValueError naming the source, the key and the
+    expected type.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    cls = schema if isinstance(schema, type) else type(schema)
+    tree = OmegaConf.structured(schema)
+    _writable(tree)
+    for source, settings in layers:
+        for key, value, hint in _leaves(cls, settings, source):
+            wrong = f"{source}: setting {key}={value!r}: expected {_type_name(hint)}"
+            if _bool_field(hint) and not (isinstance(value, bool) or (value is None and _optional(hint))):
+                raise ValueError(wrong)  # OmegaConf would read 3 or "yes" as true
+            try:
+                OmegaConf.update(tree, key, value, merge=False)
+            except OmegaConfBaseException:
+                raise ValueError(wrong) from None
+    try:
+        return OmegaConf.to_object(tree)
+    except OmegaConfBaseException as exc:
+        raise ValueError(" ".join(str(exc).split())) from None
+
+
+def _writable(node) -> None:
+    """Clear the read-only flag that OmegaConf gives the node of a frozen dataclass, on ``node`` and below."""
+    from omegaconf import DictConfig, OmegaConf
+
+    OmegaConf.set_readonly(node, False)
+    for key in node:
+        if isinstance(node[key], DictConfig):
+            _writable(node[key])
+
+
+def apply_overrides(config, overrides: Mapping):
+    """``config`` (a dataclass instance) with ``overrides`` applied: dotted keys for nested dataclasses
+    (``{"residual.latch_pose": False}``), checked like :func:`build_config`'s."""
+    return build_config(config, [("overrides", overrides)])
+
+
+def load_settings(path: str | Path) -> dict:
+    """The settings in a YAML file: a mapping nested like the dataclasses (dotted keys allowed), for
+    :func:`build_config`.  A file that is not YAML or not a mapping raises a ValueError naming it."""
+    from omegaconf import OmegaConf
+
+    try:
+        data = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any YAML or interpolation error is the file's
+        raise ValueError(f"{path}: not a readable YAML file of settings: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of settings (key: value lines), got a {type(data).__name__}")
+    return data
+
+
+def to_plain(value):
+    """A dataclass tree as JSON-able values: dataclasses become dicts of their fields, tuples lists."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: to_plain(v) for k, v in value.items()}
+    return value
+
+
+def config_diff(config, base) -> dict:
+    """The settings in which the dataclass ``config`` differs from ``base`` (of its type), as dotted keys with
+    plain values: ``{"residual.latch_pose": False}``, what :func:`apply_overrides` takes back."""
+    out = {}
+    for f in dataclasses.fields(config):
+        a, b = getattr(config, f.name), getattr(base, f.name)
+        if dataclasses.is_dataclass(a) and type(a) is type(b):
+            out.update({f"{f.name}.{k}": v for k, v in config_diff(a, b).items()})
+        elif a != b:
+            out[f.name] = to_plain(a)
+    return out
+
+
+def _leaves(root: type, settings, source: str, prefix: str = ""):
+    """``(dotted key, value, annotation)`` of every setting in a nested mapping; a mapping under a dataclass
+    field is opened."""
+    if not isinstance(settings, Mapping):
+        where = f" under {prefix[:-1]!r}" if prefix else ""
+        raise ValueError(f"{source}: expected a mapping of settings{where}, got {settings!r}")
+    for key, value in settings.items():
+        full = f"{prefix}{key}"
+        hint = _field_hint(root, full, source)
+        if isinstance(value, Mapping) and dataclasses.is_dataclass(hint):
+            yield from _leaves(root, value, source, full + ".")
         else:
-            top[head] = value
-    for head, sub in nested.items():
-        top[head] = apply_overrides(top.get(head, getattr(config, head)), sub)
-    return dataclasses.replace(config, **top)
+            yield full, value, hint
+
+
+@functools.lru_cache(maxsize=None)
+def _hints(cls: type) -> dict:
+    """Field name → resolved type annotation of a dataclass."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _field_hint(root: type, dotted: str, source: str):
+    """The annotation of the setting ``dotted`` of ``root``; an unknown name raises a ValueError naming it."""
+    hint = root
+    for part in str(dotted).split("."):
+        if not dataclasses.is_dataclass(hint):
+            raise ValueError(f"{source}: unknown setting {dotted!r}: {part!r} is below a setting of type "
+                             f"{_type_name(hint)}, not a group of settings")
+        names = _hints(hint)
+        if part not in names:
+            key = f" (key {dotted!r})" if part != dotted else ""
+            raise ValueError(f"{source}: unknown setting {part!r} for {hint.__name__}{key}; known: {', '.join(names)}")
+        hint = names[part]
+    return hint
+
+
+def _union_args(hint) -> tuple:
+    return typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+
+
+def _optional(hint) -> bool:
+    return type(None) in _union_args(hint)
+
+
+def _bool_field(hint) -> bool:
+    return bool in _union_args(hint)
+
+
+def _type_name(hint) -> str:
+    """How an error names what a setting of type ``hint`` takes: "int", "float or null", "a list of 2 float"."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        return " or ".join([_type_name(a) for a in args if a is not type(None)] + ["null"] * _optional(hint))
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (list, tuple) or hint in (list, tuple):
+        if not args:
+            return "a list"
+        if origin is list or (len(args) == 2 and args[1] is Ellipsis):
+            return f"a list of {_type_name(args[0])}"
+        if all(a == args[0] for a in args):
+            return f"a list of {len(args)} {_type_name(args[0])}"
+        return f"a list of ({', '.join(_type_name(a) for a in args)})"
+    if origin is dict or hint is dict:
+        return "a mapping"
+    if dataclasses.is_dataclass(hint):
+        return f"a mapping of {hint.__name__} settings"
+    return getattr(hint, "__name__", str(hint))

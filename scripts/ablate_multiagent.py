@@ -1,8 +1,8 @@
 """Multi-agent ablation: MASAC / ISAC × finger parameter sharing on/off × seeds.  Resumable.
 
-1. train every variant × seed (default seeds 0 1 2, 2×10^4 steps) with ``multifinger train --algo
-   masac|isac --share-fingers|--no-share-fingers``: finished runs are skipped, runs with a checkpoint
-   resumed, the rest started — ``--train-jobs`` at a time, each in its own process
+1. train every variant × seed (default seeds 0 1 2, 2×10^4 steps) with ``multifinger train --config
+   configs/paper-<masac|isac>[-unshared].yaml --seed S --steps N``: finished runs are skipped, runs with a
+   checkpoint resumed, the rest started — ``--train-jobs`` at a time, each in its own process
    (log: ``--log-dir``/ma_<variant>_seed<S>.log);
 2. evaluate every final policy with the paper's protocol (100 test objects × 5 repetitions, the
    episode seeds of the SAC and baseline evaluations; each evaluation resumes where it stopped);
@@ -33,26 +33,36 @@ sys.path.insert(0, str(ROOT))
 
 from multifinger import stats  # noqa: E402
 
-VARIANTS: dict[str, tuple[str, bool]] = {  # name → (algo, share_fingers)
-    "masac_shared": ("masac", True),
-    "masac_unshared": ("masac", False),
-    "isac_shared": ("isac", True),
-    "isac_unshared": ("isac", False),
+VARIANTS: dict[str, Path] = {  # name → its recipe (algorithm and finger sharing)
+    "masac_shared": ROOT / "configs" / "paper-masac.yaml",
+    "masac_unshared": ROOT / "configs" / "paper-masac-unshared.yaml",
+    "isac_shared": ROOT / "configs" / "paper-isac.yaml",
+    "isac_unshared": ROOT / "configs" / "paper-isac-unshared.yaml",
 }
 
 
 # ------------------------------------------------------------------ 1. training
+def train_argv(args: argparse.Namespace, variant: str, seed: int, out: Path, resume: bool) -> list[str]:
+    """The ``multifinger train`` options of one variant and seed: its recipe file, the seed, the budget, the folder."""
+    return ["--config", str(VARIANTS[variant]), "--seed", str(seed), "--steps", str(args.steps), "--out", str(out),
+            "--no-progress"] + (["--resume"] if resume else [])
+
+
 def train_cmd(args: argparse.Namespace, variant: str, seed: int, out: Path, resume: bool) -> list[str]:
     """The ``multifinger train`` command line of one variant and seed."""
-    algo, share = VARIANTS[variant]
-    cmd = [sys.executable, "-m", "agents.cli", "train", "--algo", algo,
-           "--share-fingers" if share else "--no-share-fingers", "--seed", str(seed), "--steps", str(args.steps),
-           "--planner", args.planner, "--out", str(out), "--no-progress"]
-    for flag, value in (("--action-mode", args.action_mode), ("--kt-scale", args.kt_scale),
-                        ("--reward-w2", args.reward_w2)):
-        if value is not None:
-            cmd += [flag, str(value)]
-    return cmd + (["--resume"] if resume else [])
+    return [sys.executable, "-m", "agents.cli", "train", *train_argv(args, variant, seed, out, resume)]
+
+
+def recipes(args: argparse.Namespace) -> dict:
+    """Each variant's run config, as its training command builds it (seed aside); all share one planner."""
+    from agents.train_cli import build_run_config
+
+    out = {v: build_run_config(train_argv(args, v, args.seeds[0], Path(args.runs) / v / f"seed{args.seeds[0]}",
+                                          False)) for v in args.variants}
+    planners = {cfg.task.planner for cfg in out.values()}
+    if len(planners) != 1:
+        raise SystemExit(f"the variants' recipes use the planners {sorted(planners)}: the ablation needs one")
+    return out
 
 
 def stage_train(args: argparse.Namespace) -> None:
@@ -79,7 +89,7 @@ def eval_spec(args: argparse.Namespace, variant: str, ckpt: Path):
     from agents.evaluation import EvalSpec
     from agents.learned import checkpoint_task_overrides
 
-    return EvalSpec(policy=VARIANTS[variant][0], split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
+    return EvalSpec(policy=args.recipes[variant].algo, split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
                     planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())},
                     task_overrides=checkpoint_task_overrides(ckpt))  # the run's own episode settings
 
@@ -155,8 +165,8 @@ def stage_summary(args: argparse.Namespace) -> dict:
     out: dict = {"steps": args.steps, "seeds": args.seeds, "repeats": args.repeats, "limit": args.limit,
                  "planner": args.planner, "reference": refs, "variants": {}}
     for v in args.variants:
-        algo, share = VARIANTS[v]
-        entry: dict = {"algo": algo, "share_fingers": share, "runs": {}}
+        cfg = args.recipes[v]
+        entry: dict = {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "runs": {}}
         runs = []
         for s in args.seeds:
             rd, ed = Path(args.runs) / v / f"seed{s}", eval_dir(args, v, s)
@@ -245,13 +255,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
-    p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--limit", type=int, default=None, help="first N test objects only (smoke runs)")
-    p.add_argument("--action-mode", choices=["absolute", "residual"], default=None,
-                   help="training action map (default absolute = paper Eq. 8; see multifinger.task.ResidualConfig)")
-    p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
-    p.add_argument("--reward-w2", type=float, default=None, help="w2 of Eq. 9 per metre (training only)")
     p.add_argument("--train-jobs", type=int, default=2)
     p.add_argument("--eval-workers", type=int, default=2)
     p.add_argument("--runs", default=str(ROOT / "runs" / "multiagent"))
@@ -260,6 +265,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--log-dir", default=str(ROOT / "runs" / "multiagent" / "logs"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    args.recipes = recipes(args)
+    args.planner = next(iter(args.recipes.values())).task.planner  # the training runs' and the evaluations'
     t0 = time.perf_counter()
     if args.stage in ("all", "train"):
         stage_train(args)

@@ -1,8 +1,9 @@
 """Reproduce the paper's SAC vs baseline result (Sec. IV-B, V): train, evaluate, tabulate.  Resumable.
 
-1. train SAC for each seed (default 0, 1, 2; 2×10^4 steps): finished runs are skipped, runs with a
-   checkpoint are resumed, the rest started — ``--train-jobs`` at a time, each in its own process
-   (log: ``--log-dir``/sac_<tag>_seed<S>.log);
+1. train SAC for each seed (default 0, 1, 2; 2×10^4 steps) with ``multifinger train --config FILE --seed S
+   --steps N``, the recipe FILE being ``configs/paper-sac.yaml`` (the paper's settings) unless ``--config``
+   names another: finished runs are skipped, runs with a checkpoint are resumed, the rest started —
+   ``--train-jobs`` at a time, each in its own process (log: ``--log-dir``/sac_<tag>_seed<S>.log);
 2. evaluate every seed's final policy with the paper's protocol (100 test objects × 5 repetitions)
    and the baseline synergy on the same objects and episode seeds (the evaluator resumes);
 3. write ``<results>/summary.json`` and ``<results>/table.md`` (paper: baseline 43.2 %, SAC 58.4 %),
@@ -11,7 +12,7 @@
     python scripts/reproduce_paper.py                      # everything, paper settings
     python scripts/reproduce_paper.py --stage summary      # only re-tabulate what exists under --runs
     python scripts/reproduce_paper.py --stage table        # re-tabulate the copies in --results (no runs needed)
-    python scripts/reproduce_paper.py --tag dt02 --action-duration 0.2   # a variant (own folders)
+    python scripts/reproduce_paper.py --config configs/step-0.2s.yaml --tag dt02   # a variant (own folders)
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 from multifinger import stats  # noqa: E402
 
 PAPER = {"baseline": 0.432, "sac": 0.584}  # paper Sec. V / abstract
+PAPER_RECIPE = ROOT / "configs" / "paper-sac.yaml"  # the paper's settings
 
 
 def _sha256(path: Path) -> str | None:
@@ -38,29 +40,26 @@ def _sha256(path: Path) -> str | None:
 
 
 # ------------------------------------------------------------------ 1. training
+def train_argv(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> list[str]:
+    """The ``multifinger train`` options of one seed: the recipe file, the seed, the budget, the run folder."""
+    return ["--config", args.config, "--seed", str(seed), "--steps", str(args.steps), "--out", str(out),
+            "--no-progress"] + (["--resume"] if resume else [])
+
+
 def train_cmd(args: argparse.Namespace, seed: int, out: Path, resume: bool) -> list[str]:
     """The ``multifinger train`` command line of one seed."""
-    cmd = [sys.executable, "-m", "agents.cli", "train", "--algo", "sac", "--seed", str(seed),
-           "--steps", str(args.steps), "--planner", args.planner, "--out", str(out), "--no-progress"]
-    if args.action_duration is not None:
-        cmd += ["--action-duration", str(args.action_duration)]
-    if args.action_mode is not None:
-        cmd += ["--action-mode", args.action_mode]
-    if args.observe_phase:
-        cmd.append("--observe-phase")
-    if args.actor_init_log_std is not None:
-        cmd += ["--actor-init-log-std", str(args.actor_init_log_std)]
-    if args.reward_scale is not None:
-        cmd += ["--reward-scale", str(args.reward_scale)]
-    if args.reward_w2 is not None:
-        cmd += ["--reward-w2", str(args.reward_w2)]
-    if args.kt_scale is not None:
-        cmd += ["--kt-scale", str(args.kt_scale)]
-    if args.phi_residual is not None:
-        cmd += ["--phi-residual", str(args.phi_residual)]
-    if resume:
-        cmd.append("--resume")
-    return cmd
+    return [sys.executable, "-m", "agents.cli", "train", *train_argv(args, seed, out, resume)]
+
+
+def recipe(args: argparse.Namespace):
+    """The run config that the recipe's training command builds (seed aside); it must be a SAC config."""
+    from agents.train_cli import build_run_config
+
+    seed = args.seeds[0]
+    cfg = build_run_config(train_argv(args, seed, Path(args.runs) / args.tag / f"seed{seed}", False))
+    if cfg.algo != "sac":
+        raise SystemExit(f"{args.config} is a recipe for {cfg.algo!r}; this script trains and evaluates SAC")
+    return cfg
 
 
 def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
@@ -82,12 +81,10 @@ def stage_train(args: argparse.Namespace, run_dir: Path) -> None:
 
 # ------------------------------------------------------------------ 2. evaluation
 def _task_overrides(args: argparse.Namespace) -> dict:
-    out = {} if args.action_duration is None else {"action_duration_s": args.action_duration}
-    if args.action_mode not in (None, "absolute"):
-        out["action_mode"] = args.action_mode
-    if args.observe_phase:
-        out["observe_phase"] = True
-    return out
+    """The recipe's episode settings that its evaluations take over (``EvalSpec.task_overrides``)."""
+    from agents.common import task_overrides_from_config
+
+    return task_overrides_from_config(args.recipe.to_dict())
 
 
 def baseline_spec(args: argparse.Namespace):
@@ -99,14 +96,14 @@ def baseline_spec(args: argparse.Namespace):
 
 
 def sac_spec(args: argparse.Namespace, ckpt: Path):
-    """One SAC seed's evaluation spec; the action duration follows the training run."""
+    """One SAC seed's evaluation spec; its episode settings are the training run's."""
     from agents.evaluation import EvalSpec
     from agents.learned import checkpoint_task_overrides
 
     overrides = checkpoint_task_overrides(ckpt)  # the run's own episode settings
     if overrides != _task_overrides(args):
-        raise SystemExit(f"{ckpt} was trained with episode settings {overrides}, but this call asks for "
-                         f"{_task_overrides(args)}; pass the run's --action-mode/--action-duration")
+        raise SystemExit(f"{ckpt} was trained with episode settings {overrides}, but {args.config} has "
+                         f"{_task_overrides(args)}; pass the run's --config")
     return EvalSpec(policy="sac", split="test", repeats=args.repeats, limit=args.limit, base_seed=0,
                     planner=args.planner, policy_kwargs={"checkpoint": str(ckpt.resolve())},
                     task_overrides=overrides)
@@ -160,10 +157,13 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
     """
     from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files, protocol_suffix
     from multifinger.atomic import atomic_write_json, atomic_write_text
+    from multifinger.reward import RewardConfig
 
     res = Path(args.results)
     res.mkdir(parents=True, exist_ok=True)
     copy = args.stage != "table"
+    cfg = args.recipe
+    w2 = cfg.task.reward.w2
     eval_src, train_src = _sources(args, run_dir)
     base_dir = eval_src("baseline")
     base = stats.read_records(base_dir / "episodes.jsonl")
@@ -184,8 +184,8 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
     sac_runs = []
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
-                 "reward_scale": args.reward_scale or 1.0, "reward_w2_per_m": args.reward_w2,
-                 "kt_scale": args.kt_scale or 1.0, "phi_residual_rad": args.phi_residual, "paper": PAPER,
+                 "reward_scale": cfg.reward_scale, "reward_w2_per_m": None if w2 == RewardConfig().w2 else w2,
+                 "kt_scale": cfg.kt_scale, "phi_residual_rad": cfg.phi_half_range_rad, "paper": PAPER,
                  "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
     if base:
         bs = _json(base_dir / "summary.json")
@@ -273,23 +273,17 @@ def render_table(s: dict) -> str:
 # ------------------------------------------------------------------ main
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments and run the chosen stages."""
+    from agents.train_cli import config_file
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", choices=["all", "train", "eval", "summary", "table"], default="all",
                    help="table: summary.json and table.md from the copies in --results (nothing trained, evaluated or copied)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
-    p.add_argument("--planner", default="ggcnn", choices=["ggcnn", "geometric"])
-    p.add_argument("--tag", default="paper", help="name of this configuration (folders and result files)")
-    p.add_argument("--action-duration", type=float, default=None, help="TaskConfig.action_duration_s (default 0.1)")
-    p.add_argument("--action-mode", choices=["absolute", "residual"], default=None,
-                   help="absolute = paper Eq. 8 (default); residual = perturb the baseline synergy (ours)")
-    p.add_argument("--observe-phase", action="store_true", help="append t/50 to the observation (ours)")
-    p.add_argument("--actor-init-log-std", type=float, default=None,
-                   help="zero-initialise the actor's output, initial σ = e^this (ours)")
-    p.add_argument("--reward-scale", type=float, default=None)
-    p.add_argument("--phi-residual", type=float, default=None, help="φ as ± this residual (rad) on the best grasp's yaw")
-    p.add_argument("--kt-scale", type=float, default=None, help="factor on κ, τ inside the networks")
-    p.add_argument("--reward-w2", type=float, default=None, help="w2 of Eq. 9 per metre (training only)")
+    p.add_argument("--config", default=str(PAPER_RECIPE), type=lambda text: str(Path(config_file(text)).resolve()),
+                   help="the SAC recipe: a run config file (configs/); its planner is the evaluations' too")
+    p.add_argument("--tag", default=None, help="name of this configuration (folders and result files; unset: "
+                   "'paper' for configs/paper-sac.yaml, else the file's name)")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--limit", type=int, default=None, help="first N test objects only (smoke runs)")
     p.add_argument("--train-jobs", type=int, default=2)
@@ -300,6 +294,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--log-dir", default=None, help="training logs (default: RUNS/TAG/logs)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    args.tag = args.tag or ("paper" if Path(args.config).resolve() == PAPER_RECIPE else Path(args.config).stem)
+    args.recipe = recipe(args)
+    args.planner = args.recipe.task.planner
     run_dir = Path(args.runs) / args.tag
     t0 = time.perf_counter()
     if args.stage in ("all", "train"):

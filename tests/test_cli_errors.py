@@ -47,15 +47,17 @@ def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
     (["evaluate", "--policy", "baseline", "--out", "OUT", "--workers", "0"], ["--workers", "'0'", "positive integer"]),
     (["evaluate", "--policy", "baseline", "--out", "OUT", "--seed", "-1"], ["--seed", "'-1'", "non-negative integer"]),
     (["evaluate", "--policy", "baseline", "--out", "OUT", "--limit", "two"], ["--limit", "'two'", "integer"]),
-    (["evaluate", "--policy", "baseline", "--out", "OUT", "--task-set", "max_steps"],
-     ["--task-set", "'max_steps'", "KEY=VALUE"]),
+    (["evaluate", "--policy", "baseline", "--out", "OUT", "--set", "max_steps"], ["--set", "'max_steps'", "KEY=VALUE"]),
     (["evaluate", "--policy", "baseline", "--out", "OUT", "--policy-arg", "=1"], ["--policy-arg", "'=1'", "KEY=VALUE"]),
     (["evaluate", "--policy", "sac", "--out", "OUT", "--checkpoint", "/nonexistent.pt"],
      ["--checkpoint", "/nonexistent.pt", "existing file"]),
     (["lift-test", "--objects", "-2"], ["--objects", "'-2'", "positive integer"]),
     (["lift-test", "--objects", "0"], ["--objects", "'0'", "positive integer"]),
     (["train", "--algo", "sac", "--out", "OUT", "--steps", "-5"], ["--steps", "'-5'", "positive integer"]),
-    (["train", "--algo", "sac", "--out", "OUT", "--action-duration", "nan"], ["--action-duration", "'nan'", "finite"]),
+    (["train", "--algo", "sac", "--out", "OUT", "--seed", "-1"], ["--seed", "'-1'", "non-negative integer"]),
+    (["train", "--algo", "sac", "--out", "OUT", "--set", "seed"], ["--set", "'seed'", "KEY=VALUE"]),
+    (["train", "--algo", "nope", "--out", "OUT"], ["--algo", "'nope'", "sac"]),
+    (["train", "--config", "/nonexistent.yaml", "--out", "OUT"], ["--config", "/nonexistent.yaml", "paper-sac"]),
     (["quickstart", "--out", "OUT", "--limit", "0"], ["--limit", "'0'", "positive integer"]),
     (["vision", "show", "--out", "OUT", "--object", "99999"], ["--object", "99999", "no split"]),
     (["vision", "train", "--out", "OUT", "--epochs", "0"], ["--epochs", "'0'", "positive integer"]),
@@ -83,11 +85,12 @@ def test_out_that_is_a_file_is_refused(tmp_path, capsys):
     (["--policy", "sac"], ["sac", "checkpoint"]),
     (["--policy", "masac"], ["masac", "checkpoint"]),
     (["--policy", "baseline", "--policy-arg", "nope=1"], ["'nope'", "close_command_rad"]),
-    (["--policy", "baseline", "--task-set", "nope.x=1"], ["'nope.x'", "max_steps"]),
-    (["--policy", "baseline", "--task-set", "max_steps=abc"], ["max_steps", "abc", "int"]),
-    (["--policy", "baseline", "--task-set", "max_steps=2.5"], ["max_steps", "2.5", "int"]),
-    (["--policy", "baseline", "--task-set", "residual.latch_pose=3"], ["residual.latch_pose", "bool"]),
-    (["--policy", "baseline", "--task-set", "max_steps=0"], ["max_steps", "0"]),
+    (["--policy", "baseline", "--set", "nope.x=1"], ["'nope.x'", "max_steps"]),
+    (["--policy", "baseline", "--set", "max_steps=abc"], ["max_steps", "abc", "int"]),
+    (["--policy", "baseline", "--set", "max_steps=2.5"], ["max_steps", "2.5", "int"]),
+    (["--policy", "baseline", "--set", "residual.latch_pose=3"], ["residual.latch_pose", "bool"]),
+    (["--policy", "baseline", "--set", "max_steps=0"], ["max_steps", "0"]),
+    (["--policy", "baseline", "--set", "planner=geometric"], ["planner", "--planner"]),
 ])
 def test_bad_policy_or_settings_are_one_line_and_exit_2(extra, fragments, tmp_path, capsys):
     out = tmp_path / "eval"
@@ -123,16 +126,33 @@ def test_out_holding_another_evaluation_is_refused_before_any_episode(tmp_path, 
 
 
 @pytest.mark.parametrize("extra, fragments", [
-    (["--task-set", "max_steps=abc"], ["max_steps", "abc", "int"]),
-    (["--task-set", "residual.nope=1"], ["'nope'", "ResidualConfig"]),
-    (["--success-bonus", "5"], ["success_bonus", "train_mode"]),
-    (["--no-share-fingers"], ["share_fingers", "sac"]),
+    (["--set", "task.max_steps=abc"], ["task.max_steps", "abc", "expected int"]),
+    (["--set", "task.residual.nope=1"], ["'nope'", "ResidualConfig"]),
+    (["--set", "task.residual.latch_pose=3"], ["task.residual.latch_pose", "expected bool"]),
+    (["--set", "nope=1"], ["'nope'", "SACConfig", "total_steps"]),
+    (["--set", "task.success_bonus=5"], ["success_bonus", "train_mode"]),
+    (["--set", "share_fingers=false"], ["'share_fingers'", "SACConfig"]),
+    (["--set", "seed=3", "--seed", "4"], ["--seed", "seed=3", "once"]),
+    (["--config", "paper-masac"], ["'sac' by --algo", "'masac'", "paper-masac.yaml"]),
 ])
 def test_train_with_a_bad_setting_is_one_line(extra, fragments, tmp_path, capsys):
     out = tmp_path / "run"
-    code, _, err = run(["train", "--algo", "sac", "--planner", "geometric", *extra, "--out", out], capsys)
+    code, _, err = run(["train", "--algo", "sac", "--set", "task.planner=geometric", *extra, "--out", out], capsys)
     assert_one_line_error(code, err, *fragments)
     assert not out.exists()
+
+
+def test_train_with_a_bad_config_file_is_one_line(tmp_path, capsys):
+    f = tmp_path / "recipe.yaml"
+    f.write_text("algo: sac\ntask:\n  reward:\n    w2: [1, 2]\n")
+    code, _, err = run(["train", "--config", f, "--out", tmp_path / "run"], capsys)
+    assert_one_line_error(code, err, str(f), "task.reward.w2", "expected float")
+    f.write_text("algo: sac\ntask: {max_steps: 50\n")  # not YAML
+    code, _, err = run(["train", "--config", f, "--out", tmp_path / "run"], capsys)
+    assert_one_line_error(code, err, str(f), "YAML")
+    code, _, err = run(["train", "--set", "seed=1", "--out", tmp_path / "run"], capsys)
+    assert_one_line_error(code, err, "no algorithm", "--algo")
+    assert not (tmp_path / "run").exists()
 
 
 # ------------------------------------------------------------------ errors that are not bad input, --debug

@@ -21,8 +21,8 @@ from multifinger.task import TaskConfig
 
 IDS = [0, 10, 20]
 # short episodes and batches so that updates start early (the defaults are the paper's / SB2's)
-CFG = MASACConfig(total_steps=100, episode_steps=25, learning_starts=25, batch_size=16, checkpoint_every=25,
-                  planner="geometric", progress=False)
+CFG = MASACConfig(total_steps=100, task=TaskConfig(max_steps=25, planner="geometric"), learning_starts=25,
+                  batch_size=16, checkpoint_every=25, progress=False)
 VARIANTS = [("masac", True), ("masac", False), ("isac", True), ("isac", False)]
 
 
@@ -172,53 +172,56 @@ def test_policy_runs_in_evaluator_and_checks_its_algo(runs, tmp_path):
         load_policy("masac")
 
 
-def test_cli_flags_reach_the_config():
+def test_cli_settings_reach_the_config():
     from agents.masac import config_from_args
     from agents.cli import build_parser
 
-    args = build_parser().parse_args(["train", "--algo", "isac", "--no-share-fingers", "--seed", "3", "--steps", "500",
-                                      "--out", "x", "--planner", "geometric"])
+    args = build_parser().parse_args(["train", "--algo", "isac", "--set", "share_fingers=false", "--seed", "3",
+                                      "--steps", "500", "--out", "x", "--set", "task.planner=geometric"])
     cfg = config_from_args(args)
-    assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps, cfg.planner) == ("isac", False, 3, 500, "geometric")
+    assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps, cfg.task.planner) == \
+           ("isac", False, 3, 500, "geometric")
     args = build_parser().parse_args(["train", "--algo", "masac", "--out", "x"])
     assert config_from_args(args).share_fingers is True
+    args = build_parser().parse_args(["train", "--algo", "masac", "--config", "paper-masac-unshared", "--out", "x"])
+    assert config_from_args(args).share_fingers is False
 
 
 @pytest.mark.parametrize("field,value", [("phi_half_range_rad", 0.3), ("actor_init_log_std", -1.5),
                                          ("actor_warmup_steps", 100)])
 def test_single_agent_settings_are_refused(field, value):
     """MASAC/ISAC have no φ residual, actor output init or actor warm-up: asking for one is an error, not a no-op."""
-    import argparse
-
+    from agents.cli import build_parser
     from agents.common import config_from_dict
     from agents.masac import config_from_args, main_from_args
 
     with pytest.raises(ValueError, match=field):
         config_from_dict(MASACConfig, {field: value})
     for algo in ("masac", "isac"):
-        args = argparse.Namespace(algo=algo, seed=0, planner="geometric", out="unused", resume=False, **{field: value})
-        with pytest.raises(ValueError, match=rf"{algo} does not use {field}={value!r}"):
+        args = build_parser().parse_args(["train", "--algo", algo, "--set", f"{field}={value}", "--out", "unused"])
+        with pytest.raises(ValueError, match=rf"--set: unknown setting '{field}' for MASACConfig"):
             config_from_args(args)
         with pytest.raises(ValueError, match=field):
             main_from_args(args)
 
 
 def test_observe_phase_is_refused():
-    import argparse
-
+    from agents.cli import build_parser
     from agents.masac import config_from_args
 
     with pytest.raises(ValueError, match="observe_phase"):
-        MASACConfig(observe_phase=True)
+        MASACConfig(task=TaskConfig(observe_phase=True))
+    args = build_parser().parse_args(["train", "--algo", "isac", "--set", "task.observe_phase=true", "--out", "x"])
     with pytest.raises(ValueError, match="observe_phase"):
-        config_from_args(argparse.Namespace(algo="isac", seed=0, planner="geometric", observe_phase=True))
+        config_from_args(args)
 
 
-def test_cli_refuses_a_single_agent_flag_in_one_line(tmp_path, capsys):
+def test_cli_refuses_a_single_agent_setting_in_one_line(tmp_path, capsys):
     from agents.cli import main
 
     out = tmp_path / "run"
-    code = main(["train", "--algo", "masac", "--phi-residual", "0.3", "--planner", "geometric", "--out", str(out)])
+    code = main(["train", "--algo", "masac", "--set", "phi_half_range_rad=0.3", "--set", "task.planner=geometric",
+                 "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "phi_half_range_rad=0.3" in err[0], err
+    assert code == 2 and len(err) == 1 and "'phi_half_range_rad' for MASACConfig" in err[0], err
     assert not out.exists()

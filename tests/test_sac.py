@@ -9,9 +9,11 @@ import torch
 
 from agents.common import CheckpointError, load_checkpoint, mlp, save_checkpoint
 from agents.sac import CHECKPOINT_NAME, FINAL_NAME, SACConfig, train
+from multifinger.reward import RewardConfig
+from multifinger.task import TaskConfig
 
 IDS = [0, 10, 20]
-CFG = SACConfig(total_steps=300, planner="geometric", checkpoint_every=100, progress=False)
+CFG = SACConfig(total_steps=300, task=TaskConfig(planner="geometric"), checkpoint_every=100, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -124,8 +126,8 @@ def test_open_choice_options_round_trip(tmp_path):
     from agents.registry import make_policy
     from multifinger.task import grasp_to_wrist_yaw
 
-    cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, reward_w2_per_m=10.0, phi_half_range_rad=0.15,
-                              action_duration_s=0.2, reward_scale=0.1)
+    cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, phi_half_range_rad=0.15, reward_scale=0.1,
+                              task=dataclasses.replace(CFG.task, reward=RewardConfig(w2=10.0), action_duration_s=0.2))
     train(cfg, tmp_path, object_ids=IDS)
     pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
     assert pol.meta["kt_scale"] == 0.01 and pol.meta["phi_half_range_rad"] == 0.15
@@ -152,8 +154,8 @@ def test_actor_init_starts_at_zero_mean_with_the_given_sigma():
 
 
 def test_place_mode_training_logs_every_episode_outcome(tmp_path):
-    cfg = dataclasses.replace(CFG, total_steps=150, train_mode="place", success_bonus=2.0, action_mode="residual",
-                              checkpoint_every=50)
+    cfg = dataclasses.replace(CFG, total_steps=150, train_mode="place", checkpoint_every=50,
+                              task=dataclasses.replace(CFG.task, success_bonus=2.0, action_mode="residual"))
     train(cfg, tmp_path, object_ids=IDS)
     rows = _read_csv(tmp_path / "train.csv")
     assert rows and all(r["success"] in ("True", "False") for r in rows)
@@ -162,20 +164,23 @@ def test_place_mode_training_logs_every_episode_outcome(tmp_path):
 
 def test_success_bonus_needs_test_mode_training():
     with pytest.raises(ValueError, match="train_mode"):
-        SACConfig(success_bonus=1.0)
+        SACConfig(task=TaskConfig(success_bonus=1.0))
     with pytest.raises(ValueError, match="train_mode"):
         SACConfig(train_mode="eval")
-    assert SACConfig(train_mode="place", success_bonus=1.0).task_config().success_bonus == 1.0
+    assert SACConfig(train_mode="place", task=TaskConfig(success_bonus=1.0)).task_config().success_bonus == 1.0
 
 
-def test_task_overrides_reach_the_training_env_and_the_evaluator():
+def test_task_settings_reach_the_training_env_and_the_evaluator(tmp_path):
     from agents.common import task_overrides_from_config
+    from agents.train_cli import build_run_config
 
     ov = {"scene.gripper.command_min_rad": -0.2, "scene.gripper.command_max_rad": 0.2}
-    cfg = SACConfig(task_overrides=ov, planner="geometric")
+    sets = [x for k, v in ov.items() for x in ("--set", f"task.{k}={v}")]
+    cfg = build_run_config(["--algo", "sac", *sets, "--set", "task.planner=geometric", "--out", str(tmp_path)])
     task = cfg.task_config()
     assert (task.scene.gripper.command_min_rad, task.scene.gripper.command_max_rad) == (-0.2, 0.2)
-    assert task_overrides_from_config(cfg.to_dict()) == ov
+    assert task.planner == "geometric"
+    assert task_overrides_from_config(cfg.to_dict()) == ov  # the evaluation's own planner is --planner
     from multifinger.task import PickPlaceTask
 
     t = PickPlaceTask(task)
@@ -184,10 +189,8 @@ def test_task_overrides_reach_the_training_env_and_the_evaluator():
     finally:
         t.scene.close()
     assert np.allclose(f, [-0.2, -0.1, 0.1, 0.2])  # f = −0.2 + (a + 1)/2 · 0.4, by hand
-    with pytest.raises(ValueError, match="unknown setting"):
-        SACConfig(task_overrides={"scene.gripper.no_such_field": 1})
-    with pytest.raises(ValueError, match=r"\['max_steps', 'success_bonus'\] are settings of the training config"):
-        SACConfig(task_overrides={"success_bonus": 5, "max_steps": 30})
+    with pytest.raises(ValueError, match="unknown setting 'no_such_field' for GripperConfig"):
+        build_run_config(["--algo", "sac", "--set", "task.scene.gripper.no_such_field=1", "--out", str(tmp_path)])
 
 
 def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
@@ -203,18 +206,19 @@ def test_actor_warmup_freezes_actor_and_alpha_only(tmp_path):
 
 
 def test_train_cli_rejects_bad_settings_before_writing_anything(tmp_path):
-    import argparse
-
     from agents.sac import main_from_args
+    from agents.train_cli import build_parser
 
-    for extra, error, message in [({"success_bonus": 5.0}, ValueError, "needs train_mode"),
-                                  ({"task_set": ["residual.nope=1"]}, ValueError, "unknown setting 'nope'"),
-                                  ({"checkpoint_every": 70}, ValueError, "multiple of episode_steps"),
-                                  ({"full_observation": True}, ValueError, "sac does not use full_observation=True"),
-                                  ({"share_fingers": False}, ValueError, "sac does not use share_fingers=False"),
-                                  ({"resume": True}, CheckpointError, "does not exist")]:
-        args = argparse.Namespace(**{"seed": 0, "planner": "geometric", "out": str(tmp_path / "run"), "resume": False,
-                                     **extra})
+    for extra, error, message in [(["--set", "task.success_bonus=5"], ValueError, "needs train_mode"),
+                                  (["--set", "task.residual.nope=1"], ValueError, "unknown setting 'nope'"),
+                                  (["--set", "checkpoint_every=70"], ValueError, "multiple of task.max_steps"),
+                                  (["--set", "full_observation=true"], ValueError,
+                                   "unknown setting 'full_observation' for SACConfig"),
+                                  (["--set", "share_fingers=false"], ValueError,
+                                   "unknown setting 'share_fingers' for SACConfig"),
+                                  (["--resume"], CheckpointError, "does not exist")]:
+        args = build_parser().parse_args(["--algo", "sac", "--set", "task.planner=geometric", *extra,
+                                          "--out", str(tmp_path / "run")])
         with pytest.raises(error, match=message):
             main_from_args(args)
     assert not any(tmp_path.iterdir())  # nothing written

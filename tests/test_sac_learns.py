@@ -128,3 +128,27 @@ def test_prior_data_of_another_size_is_refused(tmp_path):
     cfg = SACConfig(total_steps=50, checkpoint_every=50, progress=False, prior_data=str(prior))
     with pytest.raises(ValueError, match="observations of size 5"):
         train(cfg, tmp_path / "run", env_factory=_factory)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.9])
+def test_correlated_exploration_noise_is_an_ar1_process(tmp_path, rho):
+    """With noise_correlation ρ the exploring policy's pre-tanh noise has lag-1 autocorrelation ρ and unit variance."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from agents.sac import SAC
+
+    algo = SAC(SACConfig(noise_correlation=rho, progress=False), env_factory=_factory)
+    obs = torch.zeros(1, 6)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # as the trainer collects
+        loc, scale = algo.body(obs)
+        eps = []
+        for t in range(4000):
+            td = TensorDict({"observation": obs, "is_init": torch.tensor([[t % 1000 == 0]])}, batch_size=[1])
+            a = algo.act(td)["action"].clamp(-1 + 1e-6, 1 - 1e-6)
+            eps.append(((torch.atanh(a) - loc) / scale).reshape(-1).numpy())
+    e = np.array(eps)  # (steps, 6)
+    lag1 = np.mean([np.corrcoef(e[:-1, k], e[1:, k])[0, 1] for k in range(6)])
+    assert abs(lag1 - rho) < 0.05, f"lag-1 autocorrelation {lag1:.3f}, expected {rho}"
+    assert abs(e.std() - 1.0) < 0.1
+    algo.env.close()

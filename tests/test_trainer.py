@@ -8,6 +8,7 @@ import torch
 
 from agents.common import load_checkpoint, truncate_csv
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME
+from multifinger.task import TaskConfig
 
 IDS = [0, 10, 20]
 OBS_DIM, ACT_DIM = 103, 6  # S of Eq. 7, A of Eq. 8
@@ -23,7 +24,7 @@ def test_checkpoint_holds_only_the_filled_buffer_and_resumes_exactly(tmp_path):
     """200 more transitions add 200 × (S, A, S', r in float32 + done, terminated, truncated as bools) bytes."""
     from agents.sac import SACConfig, train
 
-    cfg = SACConfig(total_steps=200, planner="geometric", checkpoint_every=100, progress=False)
+    cfg = SACConfig(total_steps=200, task=TaskConfig(planner="geometric"), checkpoint_every=100, progress=False)
     per_transition = FLOAT32 * (OBS_DIM + ACT_DIM + OBS_DIM + 1) + 3 * BOOL  # 855 bytes
     # torch.save aligns every tensor's data to 64 bytes: at most 63 bytes of padding per buffer tensor (7 of them)
     # differ between two checkpoints; the rest of a checkpoint (networks, Adam moments, RNGs) has a fixed size
@@ -92,8 +93,8 @@ def test_a_diverged_episode_is_logged_and_not_learned_from(algo, tmp_path, monke
     div = _Diverge(PickPlaceTask.step, PickPlaceTask.reset, [30, 61])
     monkeypatch.setattr(PickPlaceTask, "step", lambda task, action: div.on_step(task, action))
     monkeypatch.setattr(PickPlaceTask, "reset", lambda task, *a, **kw: div.on_reset(task, *a, **kw))
-    kw = dict(total_steps=100, episode_steps=25, learning_starts=25, batch_size=16, checkpoint_every=25,
-              planner="geometric", progress=False)
+    kw = dict(total_steps=100, learning_starts=25, batch_size=16, checkpoint_every=25,
+              task=TaskConfig(max_steps=25, planner="geometric"), progress=False)
     if algo == "sac":
         from agents.sac import SACConfig, train
 
@@ -137,7 +138,7 @@ def test_fresh_run_removes_partial_writes_and_rows_of_a_run_killed_before_its_fi
     (tmp_path / ".checkpoint.pt.abc123.tmp").write_bytes(b"half a checkpoint")
     (tmp_path / "train.csv").write_text("step,episode\r\n50,0\r\n")
     (tmp_path / "notes.txt").write_text("mine")
-    cfg = SACConfig(total_steps=50, planner="geometric", checkpoint_every=50, progress=False)
+    cfg = SACConfig(total_steps=50, task=TaskConfig(planner="geometric"), checkpoint_every=50, progress=False)
     train(cfg, tmp_path, object_ids=IDS)
     assert not list(tmp_path.glob(".*.tmp"))
     assert [int(r["step"]) for r in _rows(tmp_path / "train.csv")] == [50]
@@ -150,4 +151,4 @@ def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
 
     save_checkpoint(tmp_path / CHECKPOINT_NAME, {"kind": "sac", "meta": {}, "config": {}})
     with pytest.raises(CheckpointError, match="format 1"):
-        train(SACConfig(planner="geometric", progress=False), tmp_path, resume=True, object_ids=IDS)
+        train(SACConfig(task=TaskConfig(planner="geometric"), progress=False), tmp_path, resume=True, object_ids=IDS)

@@ -20,9 +20,10 @@ KILLS = 4
 # one training run: 8 episodes of 25 steps, a checkpoint after each, updates from step 25
 RUN = """
 import sys
+from multifinger.task import TaskConfig
 algo, out, resume = sys.argv[1], sys.argv[2], sys.argv[3] == "resume"
-kw = dict(total_steps=200, episode_steps=25, learning_starts=25, batch_size=16, checkpoint_every=25,
-          planner="geometric", progress=False)
+kw = dict(total_steps=200, learning_starts=25, batch_size=16, checkpoint_every=25,
+          task=TaskConfig(max_steps=25, planner="geometric"), progress=False)
 if algo == "sac":
     from agents.sac import SACConfig as Config, train
 else:
