@@ -259,6 +259,11 @@ def curve_mean_std(runs: Sequence[dict[str, np.ndarray]], key: str, window: int,
 
 
 # ------------------------------------------------------------------ presentation
+def md_row(cells: Sequence) -> str:
+    """One row of a markdown table (an empty cell is written ``| |``)."""
+    return "|" + "|".join(f" {c} " if str(c) else " " for c in cells) + "|"
+
+
 def fmt_pct(x: float | None) -> str:
     """A fraction as a percentage with one decimal (``—`` for none)."""
     return "—" if x is None else f"{100 * x:.1f}"

@@ -155,7 +155,7 @@ def stage_summary(args: argparse.Namespace) -> dict:
 
     With ``--stage table`` the records are read from those copies instead and nothing is copied.
     """
-    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files
+    from agents.recipes import run_entry
     from multifinger.atomic import atomic_write_json, atomic_write_text
 
     res = Path(args.results)
@@ -172,19 +172,10 @@ def stage_summary(args: argparse.Namespace) -> dict:
             rd, ed = Path(args.runs) / v / f"seed{s}", eval_dir(args, v, s)
             if not copy:
                 rd, ed = res / f"train_{v}_seed{s}", res / f"eval_{ed.name}"
-            run: dict = {}
-            if (rd / "summary.json").exists():
-                ts = _json(rd / "summary.json")
-                run.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
-                if copy:
-                    copy_files(rd, res / f"train_{v}_seed{s}", TRAIN_FILES)
-            recs = stats.read_records(ed / "episodes.jsonl")
+            run, recs = run_entry(rd, ed, res / f"train_{v}_seed{s}" if copy else None,
+                                  res / f"eval_{ed.name}" if copy else None)
             if recs:
-                es = _json(ed / "summary.json")
                 runs.append(recs)
-                run.update(**stats.success_summary(recs), eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"))
-                if copy:
-                    copy_files(ed, res / f"eval_{ed.name}", EVAL_FILES)
             entry["runs"][str(s)] = run
         if runs:
             pooled = stats.pool_seeds(runs)
@@ -216,13 +207,12 @@ def render_table(s: dict) -> str:
     ref = s.get("reference", {})
     if "baseline" in ref:
         b = ref["baseline"]
-        lines.append(f"| baseline synergy | — | {b['episodes']} | {stats.fmt_pct(b['mean_success'])} | "
-                     f"{stats.fmt_ci(b['ci95_bootstrap_objects'])} | | | — | — |")
+        lines.append(stats.md_row(["baseline synergy", "—", b["episodes"], stats.fmt_pct(b["mean_success"]),
+                                   stats.fmt_ci(b["ci95_bootstrap_objects"]), "", "", "—", "—"]))
     if "sac" in ref:
         a = ref["sac"]
-        lines.append(f"| SAC (single agent) | {a['seeds_evaluated']} | {a['episodes']} | "
-                     f"{stats.fmt_pct(a['mean_success'])} | "
-                     f"{stats.fmt_ci(a['ci95_bootstrap_objects'])} | | | | |")
+        lines.append(stats.md_row(["SAC (single agent)", a["seeds_evaluated"], a["episodes"], stats.fmt_pct(a["mean_success"]),
+                                   stats.fmt_ci(a["ci95_bootstrap_objects"]), "", "", "", ""]))
     for v, e in s["variants"].items():
         p = e.get("pooled")
         walls = [r["train_wall_s"] for r in e["runs"].values() if "train_wall_s" in r]

@@ -2,10 +2,10 @@
 
 Rebuilds the training env of a SAC run from its ``config.json`` (same TorchRL wrapping, mode and seed as
 ``multifinger train``), plays ``--episodes`` episodes with actions tanh(N(0, σ²)) per step — what an actor
-zero-initialised with ``--actor-init-log-std log σ`` does before it learns — and prints the successes
+zero-initialised with ``--set actor_init_log_std=log σ`` does before it learns — and prints the successes
 (docs/results/sac-variants.md).
 
-    python scripts/probe_exploration.py runs/sac/s3_resf_place_b200_warm5k/seed0 --sigma 0.22 --episodes 20
+    python scripts/probe_exploration.py runs/sac/place-mode-bonus200-residual-fingers-warmup/seed0 --sigma 0.22 --episodes 20
 """
 
 from __future__ import annotations

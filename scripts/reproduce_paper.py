@@ -155,7 +155,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
 
     With ``--stage table`` the records are read from those copies instead and nothing is copied.
     """
-    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files, protocol_suffix
+    from agents.recipes import EVAL_FILES, copy_files, protocol_suffix, run_entry
     from multifinger.atomic import atomic_write_json, atomic_write_text
     from multifinger.reward import RewardConfig
 
@@ -194,22 +194,13 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
             copy_files(base_dir, res / f"eval_{base_dir.name}", EVAL_FILES)
     for s in args.seeds:
         rd, ed = train_src(s), eval_src(f"sac_{args.tag}_seed{s}")
-        recs = stats.read_records(ed / "episodes.jsonl")
-        entry: dict = {}
-        if (rd / "summary.json").exists():
-            ts = _json(rd / "summary.json")
-            entry.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
-            if copy:
-                copy_files(rd, res / f"train_{args.tag}_seed{s}", TRAIN_FILES)
+        entry, recs = run_entry(rd, ed, res / f"train_{args.tag}_seed{s}" if copy else None,
+                                res / f"eval_{ed.name}" if copy else None)
         if recs:
-            es = _json(ed / "summary.json")
             sac_runs.append(recs)
-            entry.update(**stats.success_summary(recs), eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"),
-                         mean_agent_steps=float(np.mean([r["agent_steps"] for r in recs])))
+            entry["mean_agent_steps"] = float(np.mean([r["agent_steps"] for r in recs]))
             if base:
                 entry["minus_baseline"] = _paired(stats.success_table(recs), base_table)
-            if copy:
-                copy_files(ed, res / f"eval_{ed.name}", EVAL_FILES)
         out["runs"][str(s)] = entry
     if sac_runs:
         pooled = stats.pool_seeds(sac_runs)

@@ -83,7 +83,7 @@ def test_a_recipe_builds_the_config_of_the_committed_run_it_reproduces(recipe, r
     assert changed - stated <= UNRECORDED.get(recipe, set()), changed - stated
 
 
-# recipe settings that their runs' records predate: docs/results/sac-variants.md gives them in its FLAGS column
+# recipe settings that their runs' records predate: docs/results/sac-variants.md gives them in its recipe column
 UNRECORDED = {"residual-nolatch": {"task.residual.latch_pose"}, "residual-nolatch-kt": {"task.residual.latch_pose"}}
 
 
