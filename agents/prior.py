@@ -25,7 +25,7 @@ import torch
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
-from multifinger.task import ObservationLayout, TaskConfig
+from multifinger.task import ObservationLayout, TaskConfig, success_reward
 
 PRIOR_META = "prior.json"
 
@@ -62,7 +62,7 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
             act.append(tr["action"])
             eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
                                float(tr["lift_height_m"]), task.reward).total
-            rew.append(eq9 + task.success_bonus * float(r["success"]))
+            rew.append(eq9 + success_reward(task, bool(r["success"])))
             meta["successes"] += int(r["success"])
     n = len(obs)
     meta["episodes"] = n

@@ -73,7 +73,7 @@ class EpisodeDriver:
                 return self._end_by_divergence(error)
             obs = self.task.observation()
             info.update(success=success, reason=reason, lift_height_m=self.task.scene.lift_height_m())
-            reward += self.task.config.success_bonus * float(success)  # 0 unless TaskConfig.success_bonus is set
+            reward += self.task.success_reward(success)
             terminated, truncated = True, False
         self.done = terminated or truncated
         self.last_info = info

@@ -72,18 +72,22 @@ def synergy_height_m(centre_z_m: float, synergy: SynergyConfig, scene: SceneConf
 
 
 def synergy_close_and_lift(scene: "GraspScene", x_m: float, y_m: float, yaw_rad: float, synergy: SynergyConfig,
-                           commands=None, *, approach_h_m: float, lift_to_m: float,
-                           lift_speed_mps: float | None = None) -> None:
-    """The synergy's motions over (x, y): arrive at ``approach_h_m``, descend to the synergy height, close, lift.
+                           commands=None, *, approach_h_m: float, lift_to_m: float | None = None,
+                           lift_by_m: float | None = None, lift_speed_mps: float | None = None) -> float:
+    """The synergy's motions over (x, y): arrive at ``approach_h_m``, descend to the synergy height, close, lift —
+    to the height ``lift_to_m`` or by ``lift_by_m`` above the closing height (exactly one).  Returns the closing height.
 
     ``commands`` (4 values) replaces the synergy's common closing command with one per finger.
     """
+    if (lift_to_m is None) == (lift_by_m is None):
+        raise ValueError(f"give exactly one of lift_to_m and lift_by_m, got {lift_to_m} and {lift_by_m}")
     h = synergy_height_m(float(scene.object_state().centre_m[2]), synergy, scene.config)
     scene.move_wrist(x_m, y_m, approach_h_m, yaw_rad)
     scene.move_wrist(x_m, y_m, h, yaw_rad)
     scene.command_fingers([synergy.close_command_rad] * NUM_FINGERS if commands is None else commands)
     scene.advance(synergy.close_time_s)
-    scene.move_wrist(x_m, y_m, lift_to_m, yaw_rad, speed_mps=lift_speed_mps)
+    scene.move_wrist(x_m, y_m, h + lift_by_m if lift_to_m is None else lift_to_m, yaw_rad, speed_mps=lift_speed_mps)
+    return h
 
 
 # ------------------------------------------------------------------ configs of the maps

@@ -1,12 +1,12 @@
-"""The foundation lift test: descend over each object, close all fingers with one command, lift 15 cm, hold."""
+"""The foundation lift test: the synergy's descend and close over each object (yaw 0), then lift 15 cm and hold."""
 
 from __future__ import annotations
 
 import json
 import time
 
-import numpy as np
 
+from multifinger.actions import SynergyConfig, synergy_close_and_lift
 from multifinger.config import SceneConfig
 from multifinger.objects import load_split
 from multifinger.scene import GraspScene
@@ -26,15 +26,10 @@ def lift_test(n_objects: int = 20, command_rad: float = 0.2, finger_reach_m: flo
     rows = []
     t0, sim = time.perf_counter(), 0.0
     cfg = scene.config
+    syn = SynergyConfig(close_command_rad=command_rad, finger_reach_m=finger_reach_m, close_time_s=1.0)
     for entry in chosen:
-        st = scene.reset(entry, seed=seed + entry.object_id)
-        c = st.centre_m
-        h = float(np.clip(c[2] + finger_reach_m, cfg.wrist_height_min_m, cfg.wrist_height_max_m))
-        scene.move_wrist(c[0], c[1], cfg.wrist_height_max_m + 0.02, 0.0)
-        scene.move_wrist(c[0], c[1], h, 0.0)
-        scene.command_fingers([command_rad] * 4)
-        scene.advance(1.0)
-        scene.move_wrist(c[0], c[1], h + LIFT_M, 0.0)
+        c = scene.reset(entry, seed=seed + entry.object_id).centre_m
+        synergy_close_and_lift(scene, c[0], c[1], 0.0, syn, approach_h_m=cfg.wrist_height_max_m + 0.02, lift_by_m=LIFT_M)
         scene.advance(HOLD_S)
         dh = scene.lift_height_m()
         rows.append({"object_id": entry.object_id, "lift_m": round(dh, 4), "held": bool(dh > HELD_MIN_M)})

@@ -299,6 +299,10 @@ class PickPlaceTask:
         """The observation, with non-finite slots zeroed (after a physics divergence)."""
         return np.nan_to_num(self.observation(), nan=0.0, posinf=KT_CLIP, neginf=-KT_CLIP)
 
+    def success_reward(self, success: bool) -> float:
+        """The reward added when an episode's scripted place succeeds: :func:`success_reward`."""
+        return success_reward(self.config, success)
+
     def reward(self) -> float:
         """Eq. 9 at the current state."""
         terms = reward_terms(self.scene.tip_positions(), self.scene.object_state().centre_m,
@@ -404,6 +408,11 @@ class PickPlaceTask:
             target_half_size=sc.config.target_half_size_m,
             lifted_min_m=cfg.lifted_min_m,
         )
+
+
+def success_reward(config: TaskConfig, success: bool) -> float:
+    """The reward added to the last step of an episode whose scripted place succeeds (``success_bonus``; 0 = Eq. 9 only)."""
+    return config.success_bonus * float(success)
 
 
 def judge_success(*, lifted_m: float, carried_lift_m: float, final_xy, on_table: bool, touching_gripper: bool,

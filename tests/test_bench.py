@@ -25,4 +25,5 @@ def test_bench_scene_short_run_reports_consistent_figures():
         assert k in r
     # simulated seconds per wall second = steps per second × step (both rounded in the report)
     assert abs(r["real_time_factor"] - r["scene_steps_per_s"] * r["time_step_s"]) <= 0.006
-    assert 0.0 <= r["own_time_pct"] < 1000.0 and 0.0 <= r["active_own_time_pct"] < 1000.0
+    # the scene's own work (IK, servo updates, read-outs) is a fraction of the physics it drives, never more
+    assert 0.0 < r["own_time_pct"] < 100.0 and 0.0 < r["active_own_time_pct"] < 100.0

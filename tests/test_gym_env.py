@@ -54,7 +54,11 @@ def test_ggcnn_planner_smoke():
     env = SoftGraspEnv(task_config=TaskConfig(planner="ggcnn"), object_ids=IDS)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    assert info["num_grasps"] >= 0
+    grasps = env.driver.task.grasps
+    assert 1 <= info["num_grasps"] == len(grasps) <= 5  # GG-CNN sees the object and proposes at most five grasps
+    rows = obs[3:23].reshape(5, 4)
+    np.testing.assert_allclose(rows[: len(grasps), 3], [min(max(g.quality, 0.0), 1.0) for g in grasps], rtol=1e-6)
+    assert np.all(rows[len(grasps):] == 0.0) and np.all(rows[: len(grasps), 3] > 0.0)
     obs, r, term, trunc, _ = env.step(np.zeros(6, np.float32))
     assert np.all(np.isfinite(obs)) and math.isfinite(r)
     env.close()
@@ -195,7 +199,10 @@ def test_observation_layout_names_every_slot():
     assert names[63] == "tau_f0_s0" and names[-1] == "tau_f3_s9"
     obs, _ = env.reset(seed=0)
     slots = dict(zip(names, obs))
-    assert slots["grasp0_q"] >= 0.0
+    best = env.unwrapped.driver.task.grasps[0]  # the named slots hold the planner's best grasp
+    assert (slots["grasp0_x"], slots["grasp0_y"], slots["grasp0_yaw"]) == pytest.approx((best.x_m, best.y_m, best.yaw_rad),
+                                                                                        abs=1e-6)
+    assert slots["grasp0_q"] == pytest.approx(min(max(best.quality, 0.0), 1.0), abs=1e-6)
     env.close()
 
 

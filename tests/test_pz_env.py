@@ -26,12 +26,16 @@ def test_seed_test():
     parallel_seed_test(make, num_cycles=15)
 
 
-def test_aec_conversion_runs():
+def test_aec_conversion_takes_turns_and_steps_the_scene_once_per_round():
     aec = soft_grasp_v0.env(task_config=TC, object_ids=IDS)
     aec.reset(seed=1)
+    order = []
     for _ in range(10):
         agent = aec.agent_selection
+        order.append(agent)
         aec.step(aec.action_space(agent).sample())
+    assert order == list(soft_grasp_v0.AGENTS) * 2  # wrist, finger_0..3, twice
+    assert aec.unwrapped.driver.task.t == 2  # one physics step per full round of the five agents
     aec.close()
 
 
