@@ -160,23 +160,6 @@ LOSS_COLUMNS = {"loss_actor": "actor_loss", "loss_qvalue": "qvalue_loss", "loss_
                 "entropy": "entropy"}
 
 
-# ------------------------------------------------------------------ action parameterisation
-def residual_phi(action: np.ndarray, obs: np.ndarray, half_range_rad: float) -> np.ndarray:
-    """Re-map a1 so that φ = (best grasp's wrist yaw) + a1 · half_range, clipped to Eq. 8's [0, π/2]."""
-    from multifinger.task import ObservationLayout, grasp_to_wrist_yaw
-
-    layout = ObservationLayout()
-    yaw, q = obs[layout.index("grasp0_yaw")], obs[layout.index("grasp0_q")]
-    a = np.array(action, dtype=np.float32, copy=True)
-    if q > 0 or yaw != 0:
-        phi0 = grasp_to_wrist_yaw(float(yaw))
-    else:  # no grasp planned: the task keeps yaw 0
-        phi0 = 0.0
-    phi = float(np.clip(phi0 + float(np.clip(a[1], -1, 1)) * half_range_rad, 0.0, math.pi / 2))
-    a[1] = 2.0 * phi / (math.pi / 2) - 1.0
-    return a
-
-
 # ------------------------------------------------------------------ configuration
 @dataclass
 class TrainConfig:
@@ -243,7 +226,7 @@ class TrainConfig:
 # under results/): its top-level name → the key under ``task``
 _FLAT_TASK_KEYS = {"planner": "planner", "episode_steps": "max_steps", "action_duration_s": "action_duration_s",
                    "action_mode": "action_mode", "observe_phase": "observe_phase", "success_bonus": "success_bonus",
-                   "reward_w2_per_m": "reward.w2"}
+                   "reward_w2_per_m": "reward.w2", "phi_half_range_rad": "phi_residual_rad"}
 # Settings of a run's episodes that an evaluation of it does not take over: the planner is the evaluation's own
 # (``multifinger evaluate --planner``); Eq. 9's weights and the success bonus change rewards, never an episode's
 # course or its success

@@ -44,11 +44,6 @@ class SACPolicy(ActionPolicy):
         else:
             noise = torch.as_tensor(rng.standard_normal(loc.shape[-1]), dtype=loc.dtype)
             a = torch.tanh(loc + scale * noise).numpy().astype(np.float32)
-        half = self.meta.get("phi_half_range_rad")
-        if half is not None:  # the run's agent-side φ parameterisation (residual on the best grasp's yaw)
-            from agents.common import residual_phi
-
-            a = residual_phi(a, np.asarray(obs, np.float32), half)
         return a
 
 

@@ -41,8 +41,6 @@ class SACConfig(TrainConfig):
 
     algos = ("sac",)
     algo: str = "sac"
-    phi_half_range_rad: float | None = None  # ours: None = Eq. 8's absolute φ ∈ [0, π/2]; a value makes
-    #                                          φ = best grasp's wrist yaw + a1 · this (a residual on the plan)
     actor_init_log_std: float | None = None  # ours: None = PyTorch's default init; a value zero-initialises the
     #                                          actor's output layer: μ = 0 (the synergy in residual mode), σ = e^value
     actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
@@ -77,44 +75,9 @@ def make_env(cfg: SACConfig, seed: int, object_ids=None):
 
     task = cfg.task_config()
     raw = SoftGraspEnv(split=cfg.split, object_ids=object_ids, mode=cfg.train_mode, task_config=task)
-    inner = raw if cfg.phi_half_range_rad is None else ResidualPhiWrapper(raw, cfg.phi_half_range_rad)
-    env = TransformedEnv(GymWrapper(inner, device="cpu"), InitTracker())
+    env = TransformedEnv(GymWrapper(raw, device="cpu"), InitTracker())
     env.set_seed(seed)
     return env, raw
-
-
-def _residual_phi_wrapper_cls():
-    import gymnasium as gym
-
-    from agents.common import residual_phi
-
-    class _ResidualPhi(gym.Wrapper):
-        """Agent-side action map: a1 is a residual on the planner's best-grasp yaw (see ``residual_phi``)."""
-
-        def __init__(self, env, half_range_rad: float) -> None:
-            super().__init__(env)
-            self.half_range_rad = float(half_range_rad)
-            self._obs = None
-
-        def reset(self, **kw):
-            obs, info = self.env.reset(**kw)
-            self._obs = obs
-            return obs, info
-
-        def step(self, action):
-            a = np.asarray(action, dtype=np.float32)
-            if a.shape == (6,) and np.all(np.isfinite(a)):
-                a = residual_phi(a, self._obs, self.half_range_rad)
-            out = self.env.step(a)
-            self._obs = out[0]
-            return out
-
-    return _ResidualPhi
-
-
-def ResidualPhiWrapper(env, half_range_rad: float):  # noqa: N802 - a class factory (gymnasium imported lazily)
-    """Wrap ``env`` so that the agent's a1 is a residual around the best grasp's wrist yaw."""
-    return _residual_phi_wrapper_cls()(env, half_range_rad)
 
 
 # ====================================================================== 3. networks
@@ -193,8 +156,7 @@ class SAC(Algorithm):
         self._noise = None  # the AR(1) exploration noise of the episode in progress (noise_correlation > 0)
         self.meta = {"algo": "sac", "obs_dim": self.env.observation_spec["observation"].shape[-1],
                      "act_dim": self.env.action_spec.shape[-1], "hidden": list(cfg.hidden),
-                     "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale,
-                     "phi_half_range_rad": cfg.phi_half_range_rad}
+                     "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale}
 
     def env_rng(self) -> np.random.Generator:
         """The Gymnasium env's ``np_random``."""

@@ -2,7 +2,7 @@
 # ± 0.15 rad around the best grasp's wrist yaw.
 algo: sac
 kt_scale: 0.01
-phi_half_range_rad: 0.15
 task:
+  phi_residual_rad: 0.15
   reward:
     w2: 10.0

@@ -196,16 +196,34 @@ class ActionMap:
 
 
 class AbsoluteMap(ActionMap):
-    """Eq. 8: h ∈ [11, 20] cm, φ ∈ [0, π/2], f_i ∈ the command range, each linear in a."""
+    """Eq. 8: h ∈ [11, 20] cm, φ ∈ [0, π/2], f_i ∈ the command range, each linear in a.
+
+    With ``TaskConfig.phi_residual_rad`` = R (ours), φ = the best grasp's wrist yaw + a1·R instead, clipped to
+    [0, π/2] (the yaw is 0 when nothing was planned).
+    """
 
     mode = "absolute"
     names = ("h", "phi") + tuple(f"f{i}" for i in range(NUM_FINGERS))
+
+    def __init__(self, config: "TaskConfig") -> None:
+        super().__init__(config)
+        self.base_yaw_rad = 0.0  # the best grasp's wrist yaw, φ's centre with phi_residual_rad (set each episode)
+
+    def start_pose(self, task: "PickPlaceTask") -> tuple[float, float, float]:
+        """Over the best grasp with its yaw, which is also φ's centre with ``phi_residual_rad``."""
+        pose = super().start_pose(task)
+        self.base_yaw_rad = pose[2]
+        return pose
 
     def to_command(self, a: np.ndarray, step: int = 0) -> tuple[float, float, np.ndarray]:
         """(h m, φ rad, F rad) of a validated action (the same at every step)."""
         sc = self.config.scene
         h = sc.wrist_height_min_m + 0.5 * (a[0] + 1.0) * (sc.wrist_height_max_m - sc.wrist_height_min_m)
-        phi = 0.5 * (a[1] + 1.0) * (math.pi / 2)  # paper Eq. 8: φ in [0, π/2]
+        r = self.config.phi_residual_rad
+        if r is None:
+            phi = 0.5 * (a[1] + 1.0) * (math.pi / 2)  # paper Eq. 8: φ in [0, π/2]
+        else:
+            phi = float(np.clip(self.base_yaw_rad + a[1] * r, 0.0, math.pi / 2))
         g = sc.gripper
         f = g.command_min_rad + 0.5 * (a[2:] + 1.0) * (g.command_max_rad - g.command_min_rad)
         return float(h), float(phi), f
@@ -215,7 +233,8 @@ class AbsoluteMap(ActionMap):
         sc = self.config.scene
         g = sc.gripper
         a0 = 2.0 * (h_m - sc.wrist_height_min_m) / (sc.wrist_height_max_m - sc.wrist_height_min_m) - 1.0
-        a1 = 2.0 * phi_rad / (math.pi / 2) - 1.0
+        r = self.config.phi_residual_rad
+        a1 = 2.0 * phi_rad / (math.pi / 2) - 1.0 if r is None else (phi_rad - self.base_yaw_rad) / r
         af = 2.0 * (np.asarray(fingers, float) - g.command_min_rad) / (g.command_max_rad - g.command_min_rad) - 1.0
         return np.concatenate([[a0, a1], af]).astype(np.float32)
 

@@ -52,6 +52,8 @@ class TaskConfig:
     settle_after_release_s: float = 1.5  # ours
     lifted_min_m: float = 0.03  # ours: "picked from its starting position" = at least 3 cm up at some point
     action_mode: str = "absolute"  # paper Eq. 8: absolute (h, φ, F) per step; "residual", "episode" (ours): actions.py
+    phi_residual_rad: float | None = None  # ours, absolute map only: None = Eq. 8's φ ∈ [0, π/2]; R = φ is the best
+    #                                        grasp's wrist yaw + a1·R, clipped to [0, π/2] (a residual on the plan)
     observe_phase: bool = False  # ours: append t / max_steps to S (the residual map's base depends on t)
     observation: str = "paper"  # "paper" = S of Eq. 7; "full" (ours) adds heights and the phase: ObservationLayout
     residual: ResidualConfig = field(default_factory=ResidualConfig)
@@ -65,6 +67,12 @@ class TaskConfig:
             raise ValueError(f"success_bonus must be finite and >= 0, got {self.success_bonus}")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {self.action_mode!r}")
+        if self.phi_residual_rad is not None:
+            if not (math.isfinite(self.phi_residual_rad) and self.phi_residual_rad > 0):
+                raise ValueError(f"phi_residual_rad must be None or a positive angle, got {self.phi_residual_rad}")
+            if self.action_mode != "absolute":
+                raise ValueError(f"phi_residual_rad re-maps Eq. 8's φ and needs action_mode 'absolute', not "
+                                 f"{self.action_mode!r}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if not (math.isfinite(self.action_duration_s) and self.action_duration_s > 0):

@@ -185,7 +185,7 @@ def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
     out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
                  "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
                  "reward_scale": cfg.reward_scale, "reward_w2_per_m": None if w2 == RewardConfig().w2 else w2,
-                 "kt_scale": cfg.kt_scale, "phi_residual_rad": cfg.phi_half_range_rad, "paper": PAPER,
+                 "kt_scale": cfg.kt_scale, "phi_residual_rad": cfg.task.phi_residual_rad, "paper": PAPER,
                  "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
     if base:
         bs = _json(base_dir / "summary.json")

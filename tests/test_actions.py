@@ -119,3 +119,18 @@ def test_episode_record_holds_the_transition_and_its_reward():
                               cfg.reward).total
     assert recomputed == pytest.approx(reward, rel=1e-12)
     env.close()
+
+
+def test_phi_as_a_residual_on_the_best_grasp_by_hand():
+    from multifinger.actions import AbsoluteMap
+
+    m = AbsoluteMap(TaskConfig(phi_residual_rad=0.15))
+    grasp = type("G", (), {"x_m": 0.4, "y_m": 0.0, "yaw_rad": 1.0})()
+    m.start_pose(type("T", (), {"grasps": [grasp], "config": TaskConfig()})())
+    base = grasp_to_wrist_yaw(1.0)
+    assert m.to_command(m.validate([0, 0, 0, 0, 0, 0]))[1] == pytest.approx(base)
+    assert m.to_command(m.validate([0, -1, 0, 0, 0, 0]))[1] == pytest.approx(base - 0.15)
+    a = m.to_action(0.15, base + 0.1, [0.1] * 4)
+    assert a[1] == pytest.approx(0.1 / 0.15) and m.to_command(m.validate(a))[1] == pytest.approx(base + 0.1)
+    with pytest.raises(ValueError, match="absolute"):
+        TaskConfig(phi_residual_rad=0.15, action_mode="episode")

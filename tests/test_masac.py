@@ -187,10 +187,11 @@ def test_cli_settings_reach_the_config():
     assert config_from_args(args).share_fingers is False
 
 
-@pytest.mark.parametrize("field,value", [("phi_half_range_rad", 0.3), ("actor_init_log_std", -1.5),
+@pytest.mark.parametrize("field,value", [("num_critics", 4), ("prior_data", "runs/prior"), ("actor_init_log_std", -1.5),
                                          ("actor_warmup_steps", 100)])
 def test_single_agent_settings_are_refused(field, value):
-    """MASAC/ISAC have no φ residual, actor output init or actor warm-up: asking for one is an error, not a no-op."""
+    """MASAC/ISAC have no critic ensemble, prior data, actor output init or actor warm-up: asking for one is an
+    error, not a no-op."""
     from agents.cli import build_parser
     from agents.common import config_from_dict
     from agents.masac import config_from_args, main_from_args

@@ -122,21 +122,17 @@ def test_learned_policy_runs_in_evaluator(full_run, tmp_path):
 
 
 def test_open_choice_options_round_trip(tmp_path):
-    from agents.common import residual_phi
+    from agents.learned import checkpoint_task_overrides
     from agents.registry import make_policy
-    from multifinger.task import grasp_to_wrist_yaw
 
-    cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, phi_half_range_rad=0.15, reward_scale=0.1,
-                              task=dataclasses.replace(CFG.task, reward=RewardConfig(w2=10.0), action_duration_s=0.2))
+    cfg = dataclasses.replace(CFG, total_steps=150, kt_scale=0.01, reward_scale=0.1,
+                              task=dataclasses.replace(CFG.task, reward=RewardConfig(w2=10.0), action_duration_s=0.2,
+                                                       phi_residual_rad=0.15))
     train(cfg, tmp_path, object_ids=IDS)
     pol = make_policy("sac", checkpoint=str(tmp_path / FINAL_NAME))
-    assert pol.meta["kt_scale"] == 0.01 and pol.meta["phi_half_range_rad"] == 0.15
-    obs = np.zeros(103, np.float32)
-    obs[5], obs[6] = 1.0, 0.5  # grasp0_yaw, grasp0_q
-    a = pol.act(obs, np.random.default_rng(0))
-    phi = (a[1] + 1) / 2 * (np.pi / 2)
-    assert abs(phi - grasp_to_wrist_yaw(1.0)) <= 0.15 + 1e-6
-    assert np.allclose(residual_phi(np.zeros(6), obs, 0.15)[1], 2 * grasp_to_wrist_yaw(1.0) / (np.pi / 2) - 1)
+    assert pol.meta["kt_scale"] == 0.01
+    # the run's episode settings (φ as a residual, 0.2 s steps) travel into its evaluations; its reward does not
+    assert checkpoint_task_overrides(tmp_path / FINAL_NAME) == {"action_duration_s": 0.2, "phi_residual_rad": 0.15}
 
 
 def test_actor_init_starts_at_zero_mean_with_the_given_sigma():
