@@ -96,18 +96,8 @@ class EpisodeDriver:
         return info
 
     def render(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:
-        """An RGB picture of the scene from a fixed camera beside the table."""
-        import pybullet as pb
-
-        from multifinger.camera import CameraIntrinsics
-
-        sc = self.task.scene
-        k = CameraIntrinsics(width_px=width_px, height_px=height_px, fx_px=0.9 * width_px, fy_px=0.9 * width_px,
-                             cx_px=width_px / 2, cy_px=height_px / 2)
-        view = pb.computeViewMatrix([1.05, -0.45, 0.55], [0.45, 0.0, 0.08], [0, 0, 1])
-        _, _, rgba, _, _ = pb.getCameraImage(width_px, height_px, viewMatrix=view, projectionMatrix=k.projection_matrix(),
-                                             renderer=pb.ER_TINY_RENDERER, physicsClientId=sc.client)
-        return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[..., :3].copy()
+        """An RGB picture of the scene from a fixed camera beside the table (:meth:`GraspScene.render_side_view`)."""
+        return self.task.scene.render_side_view(width_px, height_px)
 
     def close(self) -> None:
         """Release the scene."""

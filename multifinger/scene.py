@@ -367,6 +367,17 @@ class GraspScene:
         pos, yaw = self.wrist_pose()
         return render(self.client, self.config.camera, CameraPose.looking_down(pos, yaw))
 
+    def render_side_view(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:
+        """An RGB picture (height × width × 3, uint8) of the scene from a fixed camera beside the table."""
+        from multifinger.camera import CameraIntrinsics
+
+        k = CameraIntrinsics(width_px=width_px, height_px=height_px, fx_px=0.9 * width_px, fy_px=0.9 * width_px,
+                             cx_px=width_px / 2, cy_px=height_px / 2)
+        view = pb.computeViewMatrix([1.05, -0.45, 0.55], [0.45, 0.0, 0.08], [0, 0, 1])
+        _, _, rgba, _, _ = pb.getCameraImage(width_px, height_px, viewMatrix=view, projectionMatrix=k.projection_matrix(),
+                                             renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[..., :3].copy()
+
     # ------------------------------------------------------------------ checks
     def _check_divergence(self) -> None:
         cfg = self.config

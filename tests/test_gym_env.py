@@ -230,3 +230,13 @@ def test_kt_scale_leaves_the_phase_slot_alone():
     assert v[:23] == [1.0] * 23 and v[23:103] == [0.01] * 80 and v[103] == 1.0
     with pytest.raises(ValueError, match="shorter"):
         kt_scale_vector(50, 0.01)
+
+
+def test_render_shows_the_scene_with_its_red_target_region():
+    env = SoftGraspEnv(task_config=TaskConfig(planner="geometric"), object_ids=IDS, render_mode="rgb_array")
+    env.reset(seed=0)
+    im = env.render()
+    assert im.shape == (240, 320, 3) and im.dtype == np.uint8
+    red = (im[..., 0] > 150) & (im[..., 1] < 60) & (im[..., 2] < 60)
+    assert red.sum() > 100  # the target region (0.9, 0.05, 0.05) is in view
+    env.close()
