@@ -14,7 +14,6 @@ traceback instead.  Run it as ``multifinger …`` or ``python -m agents.cli …`
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import sys
 import traceback
@@ -30,6 +29,7 @@ __all__ = ["build_parser", "main", "parse_key_values", "register"]
 # ------------------------------------------------------------------ evaluate
 def _evaluate(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
+    from agents.registry import check_policy_args
     from multifinger.config import config_diff
 
     kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.set, "--set")
@@ -38,7 +38,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     task_config_from_overrides(overrides, planner=args.planner)  # every --set value, checked
     if args.checkpoint:
         kwargs["checkpoint"] = args.checkpoint
-    build_policy(args.policy, kwargs)  # name, keywords and checkpoint, checked before any episode runs
+    check_policy_args(args.policy, kwargs)  # before the checkpoint is read; evaluate() builds the policy
     if args.checkpoint:
         from agents.learned import checkpoint_task_overrides
 
@@ -51,22 +51,6 @@ def _evaluate(args: argparse.Namespace) -> None:
         print(f"episode settings (the checkpoint's training run, then --set): {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
-
-
-def build_policy(name: str, kwargs: dict):
-    """``agents.registry.make_policy(name, **kwargs)``, with a keyword the policy's factory does not take refused as
-    a ValueError naming it and the keywords it accepts (a factory taking ``**kwargs`` checks its own)."""
-    from agents.registry import policy_factory
-
-    factory = policy_factory(name)
-    params = inspect.signature(factory).parameters.values()
-    if not any(p.kind is p.VAR_KEYWORD for p in params):
-        accepted = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
-        unknown = sorted(set(kwargs) - set(accepted))
-        if unknown:
-            raise ValueError(f"policy {name!r} takes no keyword {unknown[0]!r} (from --policy-arg or --checkpoint)"
-                             + (f"; it accepts {', '.join(accepted)}" if accepted else "; it accepts none"))
-    return factory(**kwargs)
 
 
 def _print_summary(summary: dict) -> None:

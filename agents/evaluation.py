@@ -133,12 +133,13 @@ def _work(job: tuple[int, int, int]) -> dict:
 def summarise(records: list[dict], spec: EvalSpec, wall_s: float | None = None, workers: int = 1) -> dict:
     """Mean success, per-repetition success, CIs and failure reasons of a set of episode records."""
     table = success_table(records)
+    per_repeat = table.repeat_success()
     k = sum(bool(r["success"]) for r in records)
     out = {
         "policy": spec.policy, "split": spec.split, "planner": spec.planner, "spec_key": spec.key(),
-        "episodes": len(records), "objects": len(table.object_ids), "repeats": len(table.repeat_success()),
+        "episodes": len(records), "objects": len(table.object_ids), "repeats": len(per_repeat),
         "mean_success": mean_success(records),
-        "per_repeat_success": {str(rep): v for rep, v in table.repeat_success().items()},
+        "per_repeat_success": {str(rep): v for rep, v in per_repeat.items()},
         "ci95_bootstrap_objects": table_ci(table),
         "ci95_wilson": wilson_ci(k, len(records)),
         "failure_reasons": failure_counts(records),
@@ -250,7 +251,8 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
-    records = [r for r in read_records(ep_path) if (r["object_id"], r["repeat"]) in {(j[0], j[1]) for j in jobs}]
+    wanted = {(j[0], j[1]) for j in jobs}
+    records = [r for r in read_records(ep_path) if (r["object_id"], r["repeat"]) in wanted]
     durations = [r["duration_s"] for r in read_records(timing_path)]
     summary = summarise(records, spec, wall_s=before + wall, workers=workers)  # all runs of this evaluation
     summary["mean_episode_s"] = round(float(np.mean(durations)), 3) if durations else None

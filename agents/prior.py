@@ -45,6 +45,7 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
     train_ids = {e.object_id for e in load_split("train")}
     target = ObservationLayout.of(task)
     obs, act, rew, meta = [], [], [], {"files": [], "episodes": 0, "successes": 0}
+    slots: dict[str, tuple[list[int], list[str]]] = {}  # recorded layout -> (its slots of the recipe's layout, its names)
     for path in record_files:
         recs = read_records(path)
         if not recs:
@@ -58,7 +59,13 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
             if tr is None:
                 raise ValueError(f"{path}: episode of object {r['object_id']} has no transition (expected records of "
                                  f"the per-episode action mode)")
-            obs.append(_to_layout(np.asarray(tr["observation"], np.float64), tr["layout"], target))
+            if tr["layout"] not in slots:
+                slots[tr["layout"]] = _layout_slots(tr["layout"], target)
+            o = np.asarray(tr["observation"], np.float64)
+            if len(o) != len(slots[tr["layout"]][1]):
+                raise ValueError(f"a recorded {tr['layout']!r} observation has {len(o)} values, expected "
+                                 f"{len(slots[tr['layout']][1])}")
+            obs.append(o[slots[tr["layout"]][0]])
             act.append(tr["action"])
             eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
                                float(tr["lift_height_m"]), task.reward).total
@@ -76,16 +83,14 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
     return td, meta
 
 
-def _to_layout(obs: np.ndarray, kind: str, target: ObservationLayout) -> np.ndarray:
-    """A recorded observation (layout ``kind``) in the ``target`` layout, slot by slot by name."""
+def _layout_slots(kind: str, target: ObservationLayout) -> tuple[list[int], list[str]]:
+    """Where the ``target`` layout's slots sit in a recorded ``kind`` observation (by name), and ``kind``'s names."""
     src = ObservationLayout(target.n_segments, kind).names()
-    if len(src) != len(obs):
-        raise ValueError(f"a recorded {kind!r} observation has {len(obs)} values, expected {len(src)}")
     where = {n: i for i, n in enumerate(src)}
     missing = [n for n in target.names() if n not in where]
     if missing:
         raise ValueError(f"recorded {kind!r} observations lack the slots {missing[:5]} of the recipe's layout")
-    return obs[[where[n] for n in target.names()]]
+    return [where[n] for n in target.names()], src
 
 
 def save_prior(td, meta: dict, out_dir: str | Path) -> Path:

@@ -8,6 +8,7 @@ Built-in names map to ``"module:callable"`` targets that are imported on first u
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Callable
 
 from agents.policy import Policy
@@ -47,6 +48,19 @@ def policy_factory(name: str) -> Callable[..., Policy]:
     return getattr(importlib.import_module(module), attr)
 
 
+def check_policy_args(name: str, kwargs: dict) -> None:
+    """Raise ``ValueError`` for an unknown policy or a keyword its factory does not take, naming the keywords it
+    accepts (a factory taking ``**kwargs`` checks its own); builds nothing, reads no checkpoint."""
+    params = inspect.signature(policy_factory(name)).parameters.values()
+    if not any(p.kind is p.VAR_KEYWORD for p in params):
+        accepted = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        unknown = sorted(set(kwargs) - set(accepted))
+        if unknown:
+            raise ValueError(f"policy {name!r} takes no keyword {unknown[0]!r} (from --policy-arg or --checkpoint)"
+                             + (f"; it accepts {', '.join(accepted)}" if accepted else "; it accepts none"))
+
+
 def make_policy(name: str, **kwargs) -> Policy:
-    """Build the policy ``name`` with ``kwargs``."""
+    """Build the policy ``name`` with ``kwargs`` (checked by :func:`check_policy_args`)."""
+    check_policy_args(name, kwargs)
     return policy_factory(name)(**kwargs)

@@ -43,6 +43,7 @@ import torch
 from agents.common import (CheckpointError, RunLogger, TrainConfig, config_from_dict, load_checkpoint, load_state_checked,
                            rng_state, save_checkpoint, seed_everything, set_rng_state, truncate_csv)
 from multifinger.atomic import atomic_write_json
+from multifinger.config import config_diff
 
 CHECKPOINT_NAME = "checkpoint.pt"  # latest resumable state
 FINAL_NAME = "final.pt"  # the finished run (no replay buffer): what the evaluator loads
@@ -138,23 +139,11 @@ def _check_resumable(data: dict, src: Path, meta: dict, cfg: TrainConfig) -> Non
            if saved_meta.get(k) != v]
     if bad:
         raise CheckpointError(f"checkpoint {src} is incompatible with this run: " + "; ".join(bad))
-    now = _flat(cfg.to_dict())
-    saved = _flat(config_from_dict(type(cfg), data["config"]).to_dict())  # either layout; newer settings at defaults
-    bad = [f"{k}: checkpoint {saved.get(k)!r} vs run {now[k]!r}" for k in now
-           if k not in RESUMABLE_FIELDS and saved.get(k) != now[k]]
+    saved = config_from_dict(type(cfg), data["config"])  # either layout; settings newer than it at their defaults
+    now, then = config_diff(cfg, saved), config_diff(saved, cfg)
+    bad = [f"{k}: checkpoint {then[k]!r} vs run {v!r}" for k, v in now.items() if k not in RESUMABLE_FIELDS]
     if bad:
         raise CheckpointError(f"checkpoint {src} was written with other settings: " + "; ".join(bad))
-
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    """A nested config dict as dotted keys."""
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float]:

@@ -215,11 +215,12 @@ class PickPlaceTask:
         self.n_segments = self.config.scene.gripper.segments_per_finger
         self.layout = ObservationLayout.of(self.config)
         self.obs_dim = self.layout.dim
+        self._observe_heights = self.layout.kind == "full"  # read once: observation() runs every step
+        self._observe_phase = "episode_phase" in self.layout.extras
         self.t = 0
         self.grasps: list = []
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
         self.max_lift_m = 0.0
-        self.frozen = False
         self.transition: dict | None = None  # the one decision of a per-episode action map, for the record
         self.action_map = make_action_map(self.config)
         self.steps_per_episode = self.action_map.steps_per_episode()
@@ -241,8 +242,8 @@ class PickPlaceTask:
     def reset(self, object_id: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
         sc = self.scene
-        self.t, self.max_lift_m, self.frozen, self.grasps, self.transition = 0, 0.0, False, [], None
-        st = sc.reset(object_id, seed=seed)
+        self.t, self.max_lift_m, self.grasps, self.transition = 0, 0.0, [], None
+        sc.reset(object_id, seed=seed)
         self.frame = sc.capture()
         self.grasps = list(self.planner.plan(self.frame, NUM_GRASPS))[:NUM_GRASPS]
         self.grasp_array[:] = 0.0
@@ -251,10 +252,6 @@ class PickPlaceTask:
         gx, gy, yaw = self.action_map.start_pose(self)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
-        self.t = 0
-        self.max_lift_m = 0.0
-        self.frozen = False
-        self.initial_state = st
         return self.observation(), self.info()
 
     def apply_command(self, h_m: float, phi_rad: float, fingers, duration_s: float | None = None,
@@ -295,11 +292,11 @@ class PickPlaceTask:
             np.clip(kappa, -KT_CLIP, KT_CLIP).reshape(-1),
             np.clip(tau, -KT_CLIP, KT_CLIP).reshape(-1),
         ]
-        if self.layout.kind == "full":
+        if self._observe_heights:
             z = np.zeros(NUM_GRASPS)
             z[: len(self.grasps)] = [g.z_m for g in self.grasps]
             parts += [[pos[2]], np.clip(z, 0.0, 1.0)]
-        if self.layout.extras and self.layout.extras[-1] == "episode_phase":
+        if self._observe_phase:
             parts.append([min(self.t / self.steps_per_episode, 1.0)])
         return np.concatenate(parts).astype(np.float32)
 
