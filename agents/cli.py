@@ -39,10 +39,8 @@ def _evaluate(args: argparse.Namespace) -> None:
     if args.checkpoint:
         kwargs["checkpoint"] = args.checkpoint
     check_policy_args(args.policy, kwargs)  # before the checkpoint is read; evaluate() builds the policy
-    if args.checkpoint:
-        from agents.learned import checkpoint_task_overrides
+    overrides = {**_checkpoint_settings(args.policy, kwargs), **overrides}
 
-        overrides = {**checkpoint_task_overrides(args.checkpoint), **overrides}  # the run's own episode settings
     task = task_config_from_overrides(overrides, "the checkpoint's run config, then --set", planner=args.planner)
     overrides = config_diff(task, task_config_from_overrides({}, planner=args.planner))  # one spelling per setting
     spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
@@ -51,6 +49,14 @@ def _evaluate(args: argparse.Namespace) -> None:
         print(f"episode settings (the checkpoint's training run, then --set): {overrides}")
     summary = evaluate(spec, args.out, workers=args.workers)
     _print_summary(summary)
+
+
+def _checkpoint_settings(policy: str, kwargs: dict) -> dict:
+    """The episode settings of the training run behind ``policy``'s checkpoint (none for scripted policies)."""
+    from agents.learned import checkpoint_task_overrides, policy_checkpoint
+
+    checkpoint = policy_checkpoint(policy, kwargs)
+    return checkpoint_task_overrides(checkpoint) if checkpoint else {}
 
 
 def _print_summary(summary: dict) -> None:
@@ -64,11 +70,23 @@ def _print_summary(summary: dict) -> None:
 # ------------------------------------------------------------------ quickstart
 def _quickstart(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
+    from multifinger.config import config_diff
+    from multifinger.stats import fmt_diff, paired_diff_ci, read_records, success_table
 
-    spec = EvalSpec(policy="baseline", split="test", repeats=1, limit=args.limit, planner=args.planner)
-    print(f"quickstart: the paper's baseline synergy on the first {args.limit} test objects, one repetition")
-    _print_summary(evaluate(spec, args.out, workers=1))
-    print(f"episode records: {args.out}/episodes.jsonl   summary: {args.out}/summary.json")
+    print(f"quickstart: the paper's baseline synergy and the shipped learned policy on the first {args.limit} test "
+          "objects, one repetition, the same episodes")
+    default = task_config_from_overrides({}, planner=args.planner)
+    tables = {}
+    for policy in ("baseline", "pretrained"):
+        task = task_config_from_overrides(_checkpoint_settings(policy, {}), planner=args.planner)
+        spec = EvalSpec(policy=policy, split="test", repeats=1, limit=args.limit, planner=args.planner,
+                        task_overrides=config_diff(task, default))
+        out = Path(args.out) / policy
+        _print_summary(evaluate(spec, out, workers=1))
+        tables[policy] = success_table(read_records(out / "episodes.jsonl"))
+    print("pretrained − baseline, points (paired 95 % CI over objects):",
+          fmt_diff(dict(zip(("mean", "ci_lo", "ci_hi"), paired_diff_ci(tables["pretrained"], tables["baseline"])))))
+    print(f"episode records: {args.out}/<policy>/episodes.jsonl   summaries: {args.out}/<policy>/summary.json")
 
 
 def _ceiling(args: argparse.Namespace) -> None:
@@ -86,7 +104,8 @@ def register(sub) -> None:
 
     e = sub.add_parser("evaluate", help="the paper's test protocol for a policy",
                        description="The paper's test protocol (Sec. V) for a policy; resumes a matching --out.")
-    e.add_argument("--policy", required=True, help="baseline | random | constant | sac | masac | isac")
+    e.add_argument("--policy", required=True,
+                   help="baseline | random | constant | grasp_variant | sac | pretrained | masac | isac")
     e.add_argument("--split", default="test", choices=list(SPLITS), help="object split")
     e.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
     e.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")
@@ -117,7 +136,8 @@ def register(sub) -> None:
     c.set_defaults(func=_ceiling)
 
     q = sub.add_parser("quickstart", help="a few-minute run of the main job on defaults",
-                       description="The paper's baseline synergy on the first test objects, one repetition.")
+                       description="The paper's baseline synergy and the shipped learned policy (--policy "
+                                   "pretrained) on the first test objects, one repetition, the same episodes.")
     q.add_argument("--limit", type=positive_int, default=10, help="number of test objects (the first N)")
     q.add_argument("--planner", default="ggcnn", choices=PLANNERS, help="grasp planner of the episodes")
     q.add_argument("--out", type=output_folder, default="runs/quickstart", help="output folder")

@@ -20,6 +20,7 @@ BUILTIN: dict[str, str] = {
     "constant": "agents.policy:ConstantPolicy",
     "grasp_variant": "agents.variants:GraspVariantPolicy",
     "sac": "agents.learned:sac_policy",
+    "pretrained": "agents.learned:pretrained_policy",
     "masac": "agents.learned:masac_policy",
     "isac": "agents.learned:isac_policy",
 }

@@ -28,7 +28,7 @@ from agents.common import (LOSS_COLUMNS, QNet, TrainConfig, actor_body, config_f
                            load_checkpoint, load_state_checked, sac_loss, tanh_normal_actor)
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
 
-__all__ = ["SACConfig", "SAC", "make_env", "train", "load_actor", "config_from_args", "main_from_args",
+__all__ = ["SACConfig", "SAC", "make_env", "train", "load_actor", "load_critics", "config_from_args", "main_from_args",
            "init_actor_output", "run_finished", "CHECKPOINT_NAME", "FINAL_NAME"]
 
 CHECKPOINT_KIND = "sac"
@@ -212,6 +212,27 @@ def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:
     load_state_checked(body, data["actor"], "actor", path)
     body.eval()
     return body, data
+
+
+def load_critics(path: str | Path) -> tuple[list[torch.nn.Module], dict]:
+    """The Q networks of a SAC checkpoint's critic ensemble (twin Q or ``num_critics``), in eval mode, and the
+    checkpoint; a checkpoint stripped to its actor raises :class:`~agents.common.CheckpointError`."""
+    from agents.common import CheckpointError
+
+    data = load_checkpoint(path, kind=CHECKPOINT_KIND)
+    prefix = "qvalue_network_params.module."
+    stacked = {k[len(prefix):]: v for k, v in data.get("loss", {}).items() if k.startswith(prefix)}
+    if not stacked:
+        raise CheckpointError(f"checkpoint {path} holds no critics (an actor-only file); the critics' choice "
+                              "needs a training checkpoint (final.pt or checkpoint.pt)")
+    m = data["meta"]
+    n = next(iter(stacked.values())).shape[0]
+    nets = []
+    for i in range(n):
+        q = QNet(m["obs_dim"], m["act_dim"], tuple(m["hidden"]), m["layer_norm"], m.get("kt_scale", 1.0))
+        load_state_checked(q, {k: v[i] for k, v in stacked.items()}, f"critic {i}", path)
+        nets.append(q.eval())
+    return nets, data
 
 
 def config_from_args(args) -> SACConfig:

@@ -1,0 +1,71 @@
+"""The shipped actor (``--policy pretrained``) and the critics' choice among candidate actions (``candidates``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from agents.common import CheckpointError
+from agents.evaluation import EvalSpec, evaluate
+from agents.learned import PRETRAINED_ACTOR, SACPolicy, checkpoint_task_overrides
+from agents.registry import make_policy
+from agents.sac import load_critics
+from multifinger.cli import task_config_from_overrides
+from multifinger.config import config_diff
+
+ROOT = Path(__file__).resolve().parents[1]
+SEED0_EVAL = ROOT / "results" / "learned-grasp-parameters" / "eval_seed0" / "episodes.jsonl"
+
+
+def test_pretrained_actor_ships_with_its_model_card():
+    assert PRETRAINED_ACTOR.is_file() and PRETRAINED_ACTOR.stat().st_size < 1_000_000
+    card = (PRETRAINED_ACTOR.parent / "MODEL_CARD.md").read_text()
+    for fact in ("configs/episode-rlpd.yaml", "seed 0", "400", "train"):
+        assert fact in card
+    policy = make_policy("pretrained")
+    assert policy.meta["act_dim"] == 7 and policy.meta["obs_dim"] == 110  # per-episode map, full observation
+    assert checkpoint_task_overrides(PRETRAINED_ACTOR)["action_mode"] == "episode"
+
+
+def test_pretrained_reproduces_the_committed_evaluation_of_its_training_run(tmp_path):
+    """The shipped file is the actor of the run whose full-protocol records are committed: same episodes, same records."""
+    task = task_config_from_overrides(checkpoint_task_overrides(PRETRAINED_ACTOR))
+    overrides = config_diff(task, task_config_from_overrides({}))
+    spec = EvalSpec(policy="pretrained", split="test", repeats=1, limit=2, task_overrides=overrides)
+    evaluate(spec, tmp_path / "eval", workers=1, progress=False)
+    new = [json.loads(line) for line in (tmp_path / "eval" / "episodes.jsonl").read_text().splitlines()]
+    old = {(r["object_id"], r["repeat"]): r for r in map(json.loads, SEED0_EVAL.read_text().splitlines())}
+    assert len(new) == 2
+    for r in new:
+        assert r == old[(r["object_id"], r["repeat"])]
+
+
+def test_critics_choice_picks_the_candidate_with_the_highest_mean_q():
+    """Actor mean at 0, narrow samples; critics whose mean Q peaks at a* = 0.6 on every axis: the chosen action is
+    the candidate nearest a*, which is the grid candidate placed there — not the actor's mean."""
+    policy = SACPolicy.__new__(SACPolicy)
+    policy.deterministic, policy.candidates = True, 8
+    policy.net = lambda obs: (torch.zeros(3), torch.full((3,), 0.01))
+    target = torch.full((3,), 0.6)
+    policy.critics = [lambda o, a, k=k: -((a - target) ** 2).sum(-1, keepdim=True) + k for k in (0.0, 1.0)]
+    policy._grid = [np.full(3, -0.5, np.float32), np.full(3, 0.55, np.float32)]
+    a = policy.act(np.zeros(4, np.float32), np.random.default_rng(0))
+    np.testing.assert_allclose(a, 0.55)
+    policy._grid = []  # without the grid: one of the samples near the mean, never further than the noise allows
+    a = policy.act(np.zeros(4, np.float32), np.random.default_rng(0))
+    assert np.all(np.abs(a) < 0.05)
+    policy.candidates = 0  # the actor's mean
+    np.testing.assert_array_equal(policy.act(np.zeros(4, np.float32), np.random.default_rng(0)), np.zeros(3))
+
+
+def test_candidates_need_critics_and_a_valid_count():
+    with pytest.raises(CheckpointError, match="no critics"):
+        load_critics(PRETRAINED_ACTOR)
+    with pytest.raises(ValueError, match="candidates must be an integer >= 0"):
+        SACPolicy(PRETRAINED_ACTOR, candidates=-1)
+    with pytest.raises(ValueError, match="deterministic=True"):
+        SACPolicy(PRETRAINED_ACTOR, deterministic=False, candidates=4)
