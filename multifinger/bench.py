@@ -1,4 +1,5 @@
-"""Speed benchmark of the scene: bare Bullet stepping vs the scene's own stepping, gripper closed on an object."""
+"""Speed benchmarks: the scene (bare Bullet stepping vs the scene's own stepping, gripper closed on an object) and
+whole protocol episodes (reset broken down by phase, agent steps, scripted place)."""
 
 from __future__ import annotations
 
@@ -104,6 +105,74 @@ def bench_scene(object_ids=(300, 450, 550, 900), seconds_per_object: float = 5.0
         "repeats": repeats,
         "machine": _machine(),
     }
+
+
+EPISODE_PHASES = ("build", "settle", "capture", "plan", "approach")  # the reset's phases (PickPlaceTask.reset)
+
+
+def bench_episode(episodes: int = 20, split: str = "test", warmup: int = 1, seed: int = 0) -> dict:
+    """Time ``episodes`` protocol episodes of uniform random actions (paper's action map, 50 steps unless the
+    freeze rule fires) over the split's objects in turn, after ``warmup`` untimed ones; medians per episode.
+
+    ``env_steps_per_s`` is what a training env reaches including its resets: agent steps over reset plus step
+    time (a training episode ends after its last step, without the scripted place).
+    """
+    from multifinger.objects import load_split
+    from multifinger.task import PickPlaceTask, TaskConfig
+
+    if episodes < 1 or warmup < 0:
+        raise ValueError(f"need episodes >= 1 and warmup >= 0, got {episodes} and {warmup}")
+    task, entries = PickPlaceTask(TaskConfig()), load_split(split)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(warmup + episodes):
+        step_s: list[float] = []
+
+        def grasp_phase(t: PickPlaceTask) -> None:
+            while not t.should_freeze():
+                a = rng.uniform(-1.0, 1.0, t.action_map.dim)
+                s = time.perf_counter()
+                t.step(a)
+                step_s.append(time.perf_counter() - s)
+
+        t0 = time.perf_counter()
+        task.run_protocol(entries[i % len(entries)].object_id, seed + i, grasp_phase)
+        total = time.perf_counter() - t0
+        reset = sum(task.reset_phase_s.values())
+        if i >= warmup:
+            rows.append({**task.reset_phase_s, "reset": reset, "steps": len(step_s), "step_total": sum(step_s),
+                         "place": total - reset - sum(step_s), "total": total})
+    task.scene.close()
+    med = {k: float(np.median([r[k] for r in rows])) for k in rows[0]}
+    steps = sum(r["steps"] for r in rows)
+    return {
+        "reset_s": round(med["reset"], 4),
+        **{f"{p}_s": round(med[p], 4) for p in EPISODE_PHASES},
+        "step_ms": round(1000.0 * sum(r["step_total"] for r in rows) / max(steps, 1), 2),
+        "steps_per_episode": round(steps / len(rows), 1),
+        "place_s": round(med["place"], 4),
+        "episode_s": round(med["total"], 4),
+        "episodes_per_min": round(60.0 / med["total"], 1),
+        "env_steps_per_s": round(steps / sum(r["reset"] + r["step_total"] for r in rows), 1),
+        "episodes": episodes,
+        "split": split,
+        "machine": _machine(),
+    }
+
+
+def main_episode(episodes: int = 20) -> dict:
+    """``multifinger bench episode``: print a table of the episode's phases, then one JSON line."""
+    res = bench_episode(episodes)
+    print(f"{'phase (median per episode)':<30}{'seconds':>10}")
+    for p in EPISODE_PHASES:
+        print(f"{'  reset: ' + p:<30}{res[p + '_s']:>10.4f}")
+    print(f"{'reset, total':<30}{res['reset_s']:>10.4f}")
+    print(f"{'agent step (mean, ms)':<30}{res['step_ms']:>10.2f}   x {res['steps_per_episode']} steps")
+    print(f"{'scripted place':<30}{res['place_s']:>10.4f}")
+    print(f"{'episode':<30}{res['episode_s']:>10.4f}   {res['episodes_per_min']} episodes/min, "
+          f"{res['env_steps_per_s']} env steps/s including resets")
+    print(json.dumps(res))
+    return res
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -181,10 +181,16 @@ def task_config_from_overrides(overrides: dict, source: str = "--set", **base):
 
 # ------------------------------------------------------------------ physics-only sub-commands
 def _bench(args: argparse.Namespace) -> None:
+    if args.episodes is not None and args.what != "episode":
+        raise ValueError(f"--episodes {args.episodes}: only 'bench episode' takes it")
     if args.what == "scene":
         from multifinger.bench import main
 
         main()
+    else:
+        from multifinger.bench import main_episode
+
+        main_episode(20 if args.episodes is None else args.episodes)
 
 
 def _lift(args: argparse.Namespace) -> None:
@@ -197,7 +203,11 @@ def register(sub) -> None:
     """Add ``bench`` and ``lift-test`` to the ``multifinger`` sub-command parser."""
     b = sub.add_parser("bench", help="speed benchmarks (print a table, then one JSON line)",
                        description="Speed benchmarks: print a table, then one JSON line.")
-    b.add_argument("what", choices=["scene"], help="what to benchmark: the full grasp scene")
+    b.add_argument("what", choices=["scene", "episode"],
+                   help="scene: stepping the grasp scene; episode: whole protocol episodes of random actions, the "
+                        "reset broken down by phase")
+    b.add_argument("--episodes", type=positive_int, default=None,
+                   help="episode: timed episodes (default: 20, after one untimed warm-up)")
     b.set_defaults(func=_bench)
 
     lt = sub.add_parser("lift-test", help="scripted lift: descend, close all fingers, lift 15 cm",

@@ -19,6 +19,7 @@ import contextlib
 import math
 import os
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,7 @@ class GraspScene:
         if self.client < 0:
             raise RuntimeError("could not connect to PyBullet (only one GUI client per process is allowed)")
         self._closed = False
+        self.build_s = 0.0
         self.dt = self.config.physics.time_step_s
         self.object_body: int | None = None
         self.object_entry: objects_mod.ObjectEntry | None = None
@@ -179,7 +181,9 @@ class GraspScene:
         self._check_open()
         if isinstance(entry, (int, np.integer)):
             entry = objects_mod.get_entry(int(entry))
+        t = time.perf_counter()
         self._build_world()
+        self.build_s = time.perf_counter() - t  # wall-clock of the rebuild (read by the episode benchmark)
         rng = np.random.default_rng(seed)
         cfg = self.config
         xy = np.asarray(cfg.pick_centre_m) + rng.uniform(-cfg.pick_half_size_m, cfg.pick_half_size_m, 2)

@@ -16,6 +16,7 @@ The observation layout is fixed and named by :func:`observation_names`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -241,17 +242,24 @@ class PickPlaceTask:
     # ------------------------------------------------------------------ episode
     def reset(self, object_id: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
-        sc = self.scene
+        sc, clock = self.scene, time.perf_counter
         self.t, self.max_lift_m, self.grasps, self.transition = 0, 0.0, [], None
+        t0 = clock()
         sc.reset(object_id, seed=seed)
+        t1 = clock()
         self.frame = sc.capture()
+        t2 = clock()
         self.grasps = list(self.planner.plan(self.frame, NUM_GRASPS))[:NUM_GRASPS]
+        t3 = clock()
         self.grasp_array[:] = 0.0
         for i, g in enumerate(self.grasps):
             self.grasp_array[i] = (g.x_m, g.y_m, g.yaw_rad, min(max(g.quality, 0.0), 1.0))  # Q clipped to [0, 1]
         gx, gy, yaw = self.action_map.start_pose(self)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
+        # wall-clock of the reset's phases (for `multifinger bench episode`; nothing in an episode reads them)
+        self.reset_phase_s = {"build": sc.build_s, "settle": t1 - t0 - sc.build_s, "capture": t2 - t1,
+                              "plan": t3 - t2, "approach": clock() - t3}
         return self.observation(), self.info()
 
     def apply_command(self, h_m: float, phi_rad: float, fingers, duration_s: float | None = None,
