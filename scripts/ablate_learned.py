@@ -1,0 +1,118 @@
+"""Ablation of the learned-grasp-parameters recipe: the recipe with one ingredient removed in turn.  Resumable.
+
+The recipe is ``configs/episode-rlpd.yaml`` (docs/results/learned-grasp-parameters.md).  Each row below
+trains it with a few ``--set`` changes, one seed, the paper's budget of 400 training episodes, then
+evaluates the policy on a screen — every test object once (repetition 0 of the protocol, so the same
+episodes as the synergy's and the full recipe's first repetition) — and tabulates success and the paired
+difference against the synergy on those episodes:
+
+1. train every row (finished runs are skipped, interrupted ones resumed), ``--train-jobs`` at a time:
+   ``multifinger train --config configs/episode-rlpd.yaml --seed S --set ... --out RUNS/<row>``;
+2. evaluate each run's final policy on the screen
+   (``multifinger evaluate --policy sac --checkpoint RUNS/<row>/final.pt --repeats 1 ...``);
+3. print a Markdown table and write ``RUNS/ablation.json``.
+
+    python scripts/ablate_learned.py                                   # every row
+    python scripts/ablate_learned.py --rows no-prior-data paper-observation
+    python scripts/ablate_learned.py --stage table                     # tabulate what exists
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from agents.recipes import run_jobs  # noqa: E402
+from multifinger import stats  # noqa: E402
+
+RECIPE = "configs/episode-rlpd.yaml"
+# row -> (what is removed, --set changes to the recipe)
+ROWS: dict[str, tuple[str, list[str]]] = {
+    "full-recipe": ("nothing (the recipe)", []),
+    "no-prior-data": ("prior data (online data only, same budget)", ["prior_data=null"]),
+    "paper-observation": ("the full observation (Eq. 7 only: no wrist height, grasp z or phase)",
+                          ["task.observation=paper"]),
+    "twin-critics": ("the critic ensemble (SAC's twin Q instead of 10 with REDQ's target)", ["num_critics=2"]),
+    "eq9-reward": ("the protocol-aligned reward (Eq. 9 as written, no success term)",
+                   ["task.reward.w1=5.0", "task.reward.w3=20.0", "task.success_bonus=0.0"]),
+    # per-step actions: the residual map on the synergy's schedule (50 steps an episode, 2x10^4 steps = 400
+    # episodes); prior data are one-decision episodes and cannot serve a per-step learner
+    "per-step-residual": ("the per-episode action (per-step residual actions, AR(1) exploration noise, no prior data)",
+                          ["task.action_mode=residual", "prior_data=null", "total_steps=20000", "gradient_steps=1",
+                           "noise_correlation=0.9", "checkpoint_every=2000"]),
+    "per-step-residual-white-noise": ("the per-episode action and correlated exploration (per-step residual, "
+                                      "independent noise each step)",
+                                      ["task.action_mode=residual", "prior_data=null", "total_steps=20000",
+                                       "gradient_steps=1", "checkpoint_every=2000"]),
+}
+
+
+def multifinger(*argv: str) -> list[str]:
+    """A ``multifinger`` command line run with this interpreter."""
+    return [sys.executable, "-m", "agents.cli", *argv]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS), help="rows to run (default: all)")
+    p.add_argument("--stage", choices=["all", "table"], default="all", help="table: only tabulate what exists")
+    p.add_argument("--seed", type=int, default=0, help="training seed of every row")
+    p.add_argument("--runs", type=Path, default=Path("runs/ablation"), help="run folders")
+    p.add_argument("--synergy", type=Path, default=ROOT / "results" / "paper-reproduction" / "eval_baseline",
+                   help="the synergy's protocol evaluation (its repetition 0 is the screen)")
+    p.add_argument("--policy-arg", action="append", default=[], metavar="KEY=VALUE",
+                   help="keyword of the evaluated sac policy, e.g. candidates=64 (repeatable)")
+    p.add_argument("--train-jobs", type=int, default=1, help="training processes at a time")
+    args = p.parse_args(argv)
+    runs = args.runs.resolve()
+    if args.stage == "all":
+        jobs = []
+        for row in args.rows:
+            out = runs / row
+            if (out / "final.pt").exists():
+                continue
+            sets = [a for s in ROWS[row][1] for a in ("--set", s)]
+            resume = ["--resume"] if (out / "checkpoint.pt").exists() else []
+            jobs.append((row, multifinger("train", "--config", RECIPE, "--seed", str(args.seed), *sets, "--out",
+                                          str(out), "--no-progress", *resume), runs / f"{row}.train.log"))
+        run_jobs(jobs, args.train_jobs, ROOT)
+        for row in args.rows:
+            extra = [a for s in args.policy_arg for a in ("--policy-arg", s)]
+            with open(runs / f"{row}.eval.log", "a") as log:
+                subprocess.run(multifinger("evaluate", "--policy", "sac", "--checkpoint", str(runs / row / "final.pt"),
+                                           *extra, "--repeats", "1", "--out", str(runs / row / "screen")),
+                               cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+    synergy = [r for r in stats.read_records(args.synergy / "episodes.jsonl") if r["repeat"] == 0]
+    base = stats.success_table(synergy)
+    rows, lines = [], ["| removed | success | 95 % CI | − synergy, points (paired 95 % CI) | training wall s |",
+                       "|---|---|---|---|---|"]
+    lines.append(stats.md_row(["(the synergy)", stats.fmt_pct(stats.mean_success(synergy)),
+                               stats.fmt_ci(stats.table_ci(base)), "", ""]))
+    for row in args.rows:
+        recs = stats.read_records(runs / row / "screen" / "episodes.jsonl")
+        if not recs:
+            continue
+        table = stats.success_table(recs)
+        d = dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(table, base)))
+        summary = runs / row / "summary.json"
+        wall = json.loads(summary.read_text())["wall_s"] if summary.exists() else None
+        rows.append({"row": row, "removed": ROWS[row][0], "settings": ROWS[row][1], "episodes": len(recs),
+                     "success": stats.mean_success(recs), "ci95": stats.table_ci(table), "diff_vs_synergy": d,
+                     "train_wall_s": wall})
+        lines.append(stats.md_row([ROWS[row][0], stats.fmt_pct(rows[-1]["success"]), stats.fmt_ci(rows[-1]["ci95"]),
+                                   stats.fmt_diff(d), "" if wall is None else f"{wall:,.0f}"]))
+    print("\n".join(lines))
+    runs.mkdir(parents=True, exist_ok=True)
+    (runs / "ablation.json").write_text(json.dumps({"recipe": RECIPE, "seed": args.seed, "policy_args": args.policy_arg,
+                                                    "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
