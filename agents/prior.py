@@ -6,8 +6,9 @@ decision (in the ``full`` observation layout), the action, and the state that Eq
 (:meth:`multifinger.task.PickPlaceTask.run_protocol`).  :func:`build_prior` turns such records into a
 TorchRL-ready ``TensorDict`` — ``observation``, ``action`` and ``next`` (``observation``, ``reward``,
 ``done``, ``terminated``, ``truncated``) — with the reward a *given* training recipe would have paid:
-Eq. 9 with that recipe's ``RewardConfig`` plus its ``success_bonus`` on success, and the observation cut
-to that recipe's layout.  The dataset is saved as a memory-mapped TensorDict folder (:func:`save_prior`)
+Eq. 9 with that recipe's ``RewardConfig`` plus its ``success_bonus`` on success, the observation cut
+to that recipe's layout, and the action re-expressed in that recipe's per-episode action map (the same grasp
+parameters; episodes whose grasp the recipe's map cannot express are left out and counted).  The dataset is saved as a memory-mapped TensorDict folder (:func:`save_prior`)
 and read back with :func:`load_prior`.
 
 Prior data must come from train objects only: :func:`build_prior` refuses records of test objects.
@@ -22,6 +23,8 @@ from typing import Iterable
 import numpy as np
 import torch
 
+from multifinger.actions import make_action_map
+from multifinger.config import apply_overrides
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
@@ -43,14 +46,15 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
         raise ValueError(f"prior data are one-decision episodes: the recipe needs action_mode='episode', "
                          f"not {task.action_mode!r}")
     train_ids = {e.object_id for e in load_split("train")}
-    target = ObservationLayout.of(task)
-    obs, act, rew, meta = [], [], [], {"files": [], "episodes": 0, "successes": 0}
+    target, target_map = ObservationLayout.of(task), make_action_map(task)
+    obs, act, rew, meta = [], [], [], {"files": [], "episodes": 0, "successes": 0, "outside_action_range": 0}
     slots: dict[str, tuple[list[int], list[str]]] = {}  # recorded layout -> (its slots of the recipe's layout, its names)
     for path in record_files:
         recs = read_records(path)
         if not recs:
             raise ValueError(f"{path} holds no episode records")
         meta["files"].append(str(path))
+        recorded_map = _recorded_map(Path(path), task)
         for r in recs:
             if r["object_id"] not in train_ids:
                 raise ValueError(f"{path}: object {r['object_id']} is not a train object (prior data come from the "
@@ -65,8 +69,15 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
             if len(o) != len(slots[tr["layout"]][1]):
                 raise ValueError(f"a recorded {tr['layout']!r} observation has {len(o)} values, expected "
                                  f"{len(slots[tr['layout']][1])}")
+            a = np.asarray(tr["action"], np.float32)
+            if recorded_map is not None:  # the same grasp parameters in the recipe's own action map
+                try:
+                    a = target_map.to_action(*recorded_map.parameters(a))
+                except ValueError:  # a grasp that the recipe's map cannot express is not its data
+                    meta["outside_action_range"] += 1
+                    continue
             obs.append(o[slots[tr["layout"]][0]])
-            act.append(tr["action"])
+            act.append(a)
             eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
                                float(tr["lift_height_m"]), task.reward).total
             rew.append(eq9 + success_reward(task, bool(r["success"])))
@@ -81,6 +92,18 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
                      "next": {"observation": o.clone(), "reward": torch.as_tensor(rew, dtype=torch.float32)[:, None],
                               "done": ones, "terminated": ones.clone(), "truncated": ~ones}}, batch_size=[n])
     return td, meta
+
+
+def _recorded_map(record_file: Path, task: TaskConfig):
+    """The per-episode action map that ``record_file``'s episodes acted in, when it differs from ``task``'s (its
+    evaluation's ``meta.json`` names the episode settings); ``None`` when they are the same or nothing is recorded."""
+    meta = record_file.parent / "meta.json"
+    if not meta.exists():
+        return None
+    recorded = apply_overrides(TaskConfig(), json.loads(meta.read_text())["spec"].get("task_overrides", {}))
+    same = all(getattr(recorded, k) == getattr(task, k) for k in ("synergy", "episode_action")) and \
+        recorded.scene.gripper == task.scene.gripper
+    return None if same else make_action_map(recorded)
 
 
 def _layout_slots(kind: str, target: ObservationLayout) -> tuple[list[int], list[str]]:

@@ -133,18 +133,22 @@ class ResidualConfig:
 
 @dataclass(frozen=True)
 class EpisodeActionConfig:
-    """The per-episode action map (ours): a ∈ [−1, 1]^7 = [yaw, reach, close time, f_1..f_4], a = 0 the synergy.
+    """The per-episode action map (ours): a ∈ [−1, 1]^7 = [yaw, reach, close time, f_1..f_4], a = 0 the centre.
 
     yaw = best grasp's wrist yaw + a0·``yaw_range_rad``; palm reach above the object's centre =
-    synergy reach + a1·``reach_range_m``; closing time = synergy time · 2^(a2·``close_time_log2_range``);
-    f_i = synergy F + a_{3+i}·``finger_range_rad`` (clipped to the command range).  The defaults span what
-    the grasp-ceiling grid measures: reach 5–11 cm, 0.5–2 s, F ∈ [0, 0.4].
+    synergy reach + a1·``reach_range_m``; closing time = centre time · 2^(a2·``close_time_log2_range``);
+    f_i = centre F_i + a_{3+i}·``finger_range_rad`` (clipped to the command range).  The centre is the
+    synergy (``centre_close_time_s`` and ``centre_commands_rad`` unset), or another grasp of the same family
+    (e.g. the best fixed variant of the grasp ceiling on the train objects).  The defaults span what the
+    grasp-ceiling grid measures: reach 5–11 cm, 0.5–2 s, F ∈ [0, 0.4].
     """
 
     yaw_range_rad: float = math.pi / 4  # ours: ±45°, every yaw of the square hand (π/2 symmetry)
     reach_range_m: float = 0.03  # ours: ±3 cm on the synergy's 8 cm
-    close_time_log2_range: float = 1.0  # ours: ×/÷ 2 on the synergy's 1 s
+    close_time_log2_range: float = 1.0  # ours: ×/÷ 2 on the centre's closing time
     finger_range_rad: float = 0.2  # ours: F = 0.2 ± 0.2
+    centre_close_time_s: float | None = None  # ours: closing time at a2 = 0; None = the synergy's
+    centre_commands_rad: tuple[float, float, float, float] | None = None  # ours: F_i at a = 0; None = the synergy's F
 
     def __post_init__(self) -> None:
         for name in ("yaw_range_rad", "reach_range_m", "close_time_log2_range", "finger_range_rad"):
@@ -152,6 +156,16 @@ class EpisodeActionConfig:
             _finite("EpisodeActionConfig", name, v)
             if v < 0:
                 raise ValueError(f"EpisodeActionConfig.{name} must be >= 0, got {v}")
+        if self.centre_close_time_s is not None:
+            _finite("EpisodeActionConfig", "centre_close_time_s", self.centre_close_time_s)
+            if self.centre_close_time_s <= 0:
+                raise ValueError(f"EpisodeActionConfig.centre_close_time_s must be > 0, got {self.centre_close_time_s}")
+        if self.centre_commands_rad is not None:
+            c = tuple(self.centre_commands_rad)
+            if len(c) != NUM_FINGERS:
+                raise ValueError(f"EpisodeActionConfig.centre_commands_rad needs {NUM_FINGERS} commands, got {list(c)}")
+            for v in c:
+                _finite("EpisodeActionConfig", "centre_commands_rad", v)
 
 
 # ------------------------------------------------------------------ the maps
@@ -304,17 +318,34 @@ class EpisodeMap(ActionMap):
 
     def grasp_parameters(self, task: "PickPlaceTask", a: np.ndarray) -> tuple[float, SynergyConfig, np.ndarray]:
         """(wrist yaw rad, the synergy's height and time, per-finger commands rad) of a validated action."""
-        e, syn, g = self.config.episode_action, self.config.synergy, self.config.scene.gripper
         yaw0 = grasp_to_wrist_yaw(task.grasps[0].yaw_rad) if task.grasps else 0.0
-        params = SynergyConfig(close_command_rad=syn.close_command_rad,
-                               finger_reach_m=syn.finger_reach_m + float(a[1]) * e.reach_range_m,
-                               close_time_s=syn.close_time_s * 2.0 ** (float(a[2]) * e.close_time_log2_range))
-        f = np.clip(syn.close_command_rad + a[3:] * e.finger_range_rad, g.command_min_rad, g.command_max_rad)
-        return yaw0 + float(a[0]) * e.yaw_range_rad, params, f
+        yaw, reach, close_time, f = self.parameters(a)
+        params = SynergyConfig(close_command_rad=self.config.synergy.close_command_rad, finger_reach_m=reach,
+                               close_time_s=close_time)
+        return yaw0 + yaw, params, f
+
+    def parameters(self, a: np.ndarray) -> tuple[float, float, float, np.ndarray]:
+        """(yaw offset from the best grasp's wrist yaw rad, palm reach m, closing time s, per-finger commands rad) of
+        a validated action: what :meth:`apply` executes, independent of the episode (:meth:`to_action` inverts it)."""
+        e, syn, g = self.config.episode_action, self.config.synergy, self.config.scene.gripper
+        f = np.clip(self._centre_commands() + a[3:] * e.finger_range_rad, g.command_min_rad, g.command_max_rad)
+        return (float(a[0]) * e.yaw_range_rad, syn.finger_reach_m + float(a[1]) * e.reach_range_m,
+                self._centre_time() * 2.0 ** (float(a[2]) * e.close_time_log2_range), f)
+
+    def _centre_commands(self):
+        """F_i at a = 0: the synergy's one command (a float), or the configured four (an array)."""
+        c = self.config.episode_action.centre_commands_rad
+        return self.config.synergy.close_command_rad if c is None else np.asarray(c, float)
+
+    def _centre_time(self) -> float:
+        """The closing time at a = 0 (s)."""
+        t = self.config.episode_action.centre_close_time_s
+        return self.config.synergy.close_time_s if t is None else float(t)
 
     def to_action(self, yaw_offset_rad: float = 0.0, finger_reach_m: float | None = None,
                   close_time_s: float | None = None, commands=None) -> np.ndarray:
-        """The action of given grasp parameters (the inverse of :meth:`grasp_parameters`; ``None`` = the synergy's).
+        """The action of given grasp parameters (the inverse of :meth:`parameters`; ``None`` = the synergy's own value,
+        whatever the map's centre).
 
         A value outside the map's range raises ``ValueError`` naming it and the range.
         """
@@ -331,15 +362,16 @@ class EpisodeMap(ActionMap):
                     raise ValueError(f"{name} = {value} differs from {centre}, and the map's range for it is 0")
                 return 0.0
             u = (value - centre) / half_range
-            if abs(u) > 1 + 1e-9:
+            if abs(u) > 1 + 1e-6:  # float32 actions and commands carry ~1e-7 relative error
                 raise ValueError(f"{name} = {value} lies outside the map's range [{centre - half_range}, "
                                  f"{centre + half_range}]")
             return float(np.clip(u, -1.0, 1.0))
 
+        centre_f = np.broadcast_to(self._centre_commands(), (NUM_FINGERS,))
         a = [unit("yaw offset (rad)", yaw_offset_rad, 0.0, e.yaw_range_rad),
              unit("finger_reach_m", reach, syn.finger_reach_m, e.reach_range_m),
-             unit("log2 of close_time_s / the synergy's", math.log2(t / syn.close_time_s), 0.0, e.close_time_log2_range)]
-        a += [unit(f"finger {i} command (rad)", float(f[i]), syn.close_command_rad, e.finger_range_rad)
+             unit("log2 of close_time_s / the centre's", math.log2(t / self._centre_time()), 0.0, e.close_time_log2_range)]
+        a += [unit(f"finger {i} command (rad)", float(f[i]), float(centre_f[i]), e.finger_range_rad)
               for i in range(NUM_FINGERS)]
         return np.asarray(a, np.float32)
 

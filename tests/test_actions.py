@@ -9,7 +9,7 @@ import pytest
 
 from agents.evaluation import episode_seed, run_episode
 from agents.registry import make_policy
-from multifinger.actions import EpisodeMap, SynergyConfig, grasp_to_wrist_yaw
+from multifinger.actions import EpisodeActionConfig, EpisodeMap, SynergyConfig, grasp_to_wrist_yaw
 from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig
 
 
@@ -51,6 +51,31 @@ def test_episode_map_parameters_by_hand():
         m.validate(np.zeros(6))
     with pytest.raises(ValueError, match="finite"):
         m.validate([0, 0, 0, np.nan, 0, 0, 0])
+
+
+def test_centred_episode_map_by_hand():
+    """A map centred on another grasp: a = 0 is that grasp, ranges apply around it, to_action inverts parameters."""
+    cfg = TaskConfig(action_mode="episode", episode_action=EpisodeActionConfig(
+        centre_close_time_s=2.0, centre_commands_rad=(0.4, 0.2, 0.4, 0.2), finger_range_rad=0.1))
+    m = EpisodeMap(cfg)
+    yaw, reach, t, f = m.parameters(m.validate(np.zeros(7)))
+    assert (yaw, reach, t) == (0.0, 0.08, 2.0)
+    np.testing.assert_array_equal(f, [0.4, 0.2, 0.4, 0.2])
+    _, _, t, f = m.parameters(m.validate([0, 0, -1, -1, 1, 0.5, -1]))
+    assert t == pytest.approx(1.0)
+    np.testing.assert_allclose(f, [0.3, 0.3, 0.4, 0.1])  # 0.4 + 0.05 = 0.45 is clipped to the command range 0.4
+    # the synergy itself (F = 0.2, 1 s): a2 = -1, fingers on the axis at -2 (outside), so only with a wider range
+    with pytest.raises(ValueError, match=r"finger 0 command \(rad\) = 0.2 lies outside"):
+        m.to_action()
+    wide = EpisodeMap(TaskConfig(action_mode="episode", episode_action=EpisodeActionConfig(
+        centre_close_time_s=2.0, centre_commands_rad=(0.4, 0.2, 0.4, 0.2))))
+    np.testing.assert_allclose(wide.to_action(), [0, 0, -1, -1, 0, -1, 0], atol=1e-7)
+    a = np.float32([0.2, -0.4, 0.3, -0.5, 0.25, -0.1, -0.9])  # no command beyond the range (clipping is lossy)
+    np.testing.assert_allclose(wide.to_action(*wide.parameters(a)), a, atol=1e-6)
+    with pytest.raises(ValueError, match="needs 4 commands"):
+        EpisodeActionConfig(centre_commands_rad=(0.2, 0.2))
+    with pytest.raises(ValueError, match="centre_close_time_s must be > 0"):
+        EpisodeActionConfig(centre_close_time_s=0.0)
 
 
 def test_episode_mode_is_one_agent_step():

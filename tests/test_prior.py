@@ -11,6 +11,7 @@ import pytest
 from agents.evaluation import run_episode
 from agents.prior import build_prior, load_prior, save_prior
 from agents.registry import make_policy
+from multifinger.actions import EpisodeActionConfig
 from multifinger.objects import load_split
 from multifinger.reward import RewardConfig, reward_terms
 from multifinger.task import PickPlaceTask, TaskConfig
@@ -60,3 +61,24 @@ def test_test_objects_and_other_action_maps_are_refused(records, tmp_path):
         build_prior([bad], RECORDED)
     with pytest.raises(ValueError, match="action_mode='episode'"):
         build_prior([records], TaskConfig())
+
+
+def test_actions_are_re_expressed_in_the_recipes_map(records, tmp_path):
+    """Records made with the synergy-centred map, read for a recipe whose map is centred on another grasp: the same
+    grasp parameters, new actions (by hand: the synergy's F = 0.2 and 1 s around F = (0.4, 0.2, 0.4, 0.2), 2 s)."""
+    folder = tmp_path / "variant"
+    folder.mkdir()
+    (folder / "episodes.jsonl").write_text(records.read_text())
+    (folder / "meta.json").write_text(json.dumps({"spec": {"task_overrides": {"action_mode": "episode",
+                                                                              "observation": "full"}}}))
+    centred = dataclasses.replace(RECORDED, episode_action=EpisodeActionConfig(
+        centre_close_time_s=2.0, centre_commands_rad=(0.4, 0.2, 0.4, 0.2)))
+    td, meta = build_prior([folder / "episodes.jsonl"], centred)
+    np.testing.assert_allclose(td["action"][0].numpy(), [0, 0, -1, -1, 0, -1, 0], atol=1e-6)
+    # the second record: yaw 0.3, reach -0.5, 2 s, F = 0.4 on all fingers
+    np.testing.assert_allclose(td["action"][1].numpy(), [0.3, -0.5, 0, 0, 1, 0, 1], atol=1e-6)
+    assert meta["outside_action_range"] == 0
+    narrow = dataclasses.replace(centred, episode_action=dataclasses.replace(centred.episode_action,
+                                                                              close_time_log2_range=0.5))
+    td, meta = build_prior([folder / "episodes.jsonl"], narrow)  # the synergy's 1 s: 2 ranges below the centre's 2 s
+    assert meta["outside_action_range"] == 1 and td.batch_size == (1,)
