@@ -2,7 +2,8 @@
 
 :func:`main` builds the whole parser: the simulation core's sub-commands (``bench``, ``lift-test``,
 ``vision``, from :mod:`multifinger.cli` and :mod:`multifinger.vision.cli`), the ones that run
-policies (``evaluate``, ``quickstart``, here) and ``train`` (:mod:`agents.train_cli`).
+policies (``evaluate``, ``quickstart``, here), ``train`` (:mod:`agents.train_cli`), ``report``
+(:mod:`agents.report`) and ``episode`` (:mod:`agents.media`).
 
 Bad input ends in one line on stderr naming the value and what was expected, with exit status 2:
 argument values are checked by the parser, and a ``ValueError``, ``FileNotFoundError`` or
@@ -98,8 +99,8 @@ def _ceiling(args: argparse.Namespace) -> None:
 
 
 def register(sub) -> None:
-    """Add ``evaluate``, ``train``, ``ceiling`` and ``quickstart`` to the ``multifinger`` parser."""
-    from agents import train_cli  # `multifinger train` lives with the RL code
+    """Add ``evaluate``, ``train``, ``report``, ``episode``, ``ceiling`` and ``quickstart`` to the ``multifinger`` parser."""
+    from agents import media, report, train_cli  # `multifinger train` lives with the RL code; report and episode
     from agents.evaluation import SPLITS
 
     e = sub.add_parser("evaluate", help="the paper's test protocol for a policy",
@@ -123,6 +124,8 @@ def register(sub) -> None:
     e.set_defaults(func=_evaluate)
 
     train_cli.register(sub)
+    report.register(sub)
+    media.register(sub)
 
     c = sub.add_parser("ceiling", help="the grasp ceiling: the protocol with every variant of a grid of synergies",
                        description="Runs the protocol episodes with every open-loop synergy of the documented grid "

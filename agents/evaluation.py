@@ -93,7 +93,9 @@ def _task_config(spec: EvalSpec):
 _WORKER: dict = {}
 
 
-def _init_worker(spec_dict: dict) -> None:
+def episode_runner(spec: EvalSpec, gui: bool = False):
+    """``(task, policy)`` that run ``spec``'s episodes with :func:`run_episode`, built as every evaluation worker
+    builds them (torch on one thread); ``gui`` shows the scene in PyBullet's window."""
     try:
         import torch
 
@@ -101,12 +103,18 @@ def _init_worker(spec_dict: dict) -> None:
     except ImportError:
         pass
     from agents.registry import make_policy
+    from multifinger.scene import GraspScene
     from multifinger.task import PickPlaceTask
 
+    config = _task_config(spec)
+    task = PickPlaceTask(config, scene=GraspScene(config.scene, gui=True) if gui else None)
+    return task, make_policy(spec.policy, **spec.policy_kwargs)
+
+
+def _init_worker(spec_dict: dict) -> None:
     spec = EvalSpec(**spec_dict)
     _WORKER["spec"] = spec
-    _WORKER["task"] = PickPlaceTask(_task_config(spec))
-    _WORKER["policy"] = make_policy(spec.policy, **spec.policy_kwargs)
+    _WORKER["task"], _WORKER["policy"] = episode_runner(spec)
 
 
 def run_episode(task, policy, object_id: int, repeat: int, seed: int) -> dict:

@@ -46,27 +46,3 @@ def copy_files(src: Path, dst: Path, names: Sequence[str]) -> None:
     for name in names:
         if (src / name).exists():
             shutil.copy2(src / name, dst / name)
-
-
-def run_entry(train_dir: Path, eval_dir: Path, train_copy: Path | None = None,
-              eval_copy: Path | None = None) -> tuple[dict, list[dict]]:
-    """One seed of a recipe for a table: its training's steps, wall-clock and speed (``train_dir/summary.json``) and
-    its evaluation's success summary; returns ``(entry, records)``.  ``train_copy`` / ``eval_copy``: also copy the
-    run's small files there (a recipe's ``results/`` folder)."""
-    import json
-
-    from multifinger import stats
-
-    entry: dict = {}
-    if (train_dir / "summary.json").exists():
-        ts = json.loads((train_dir / "summary.json").read_text())
-        entry.update(train_steps=ts["steps"], train_wall_s=ts["wall_s"], train_steps_per_s=ts["steps_per_s"])
-        if train_copy is not None:
-            copy_files(train_dir, train_copy, TRAIN_FILES)
-    recs = stats.read_records(eval_dir / "episodes.jsonl")
-    if recs:
-        es = json.loads((eval_dir / "summary.json").read_text())
-        entry.update(**stats.success_summary(recs), eval_wall_s=es.get("wall_s"), eval_workers=es.get("workers"))
-        if eval_copy is not None:
-            copy_files(eval_dir, eval_copy, EVAL_FILES)
-    return entry, recs

@@ -8,7 +8,8 @@ every scripted policy drive the scene through the same small API:
 * :meth:`command_wrist` / :meth:`command_fingers` — the paper's commands (wrist x, y, h, phi; F);
 * :meth:`step` / :meth:`advance` / :meth:`move_wrist` — simulate;
 * read-outs — wrist pose, segment points, tip positions, object pose and centre, kappa/tau;
-* :meth:`capture` — the wrist camera's RGB-D frame.
+* :meth:`capture` — the wrist camera's RGB-D frame; :meth:`render_side_view` — a picture from beside the table;
+* :attr:`step_callback` — an optional function called after every physics step (frame capture; off by default).
 
 Every PyBullet call names this scene's client, so any number of scenes live in one process.
 """
@@ -21,6 +22,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import pybullet as pb
@@ -88,6 +90,9 @@ class GraspScene:
         self.object_body: int | None = None
         self.object_entry: objects_mod.ObjectEntry | None = None
         self.rest_height_m = 0.0
+        # called with the scene after every physics step when set (e.g. to render frames of an episode); off by
+        # default, and reading or rendering the scene in it leaves the physics as it would be without it
+        self.step_callback: Callable[["GraspScene"], None] | None = None
         self._build_world()
 
     # ------------------------------------------------------------------ construction
@@ -279,7 +284,14 @@ class GraspScene:
                 self._update_wrist()
             pb.stepSimulation(physicsClientId=self.client)
             self._step_count += 1
+            if self.step_callback is not None:
+                self.step_callback(self)
         self.sim_time_s += n * self.dt
+
+    @property
+    def steps_since_reset(self) -> int:
+        """Physics steps since the world was last built (every :meth:`reset` starts again at 0)."""
+        return self._step_count
 
     def advance(self, duration_s: float, check: bool = True) -> None:
         """Simulate ``duration_s`` seconds, then check the state for divergence."""
@@ -371,13 +383,15 @@ class GraspScene:
         pos, yaw = self.wrist_pose()
         return render(self.client, self.config.camera, CameraPose.looking_down(pos, yaw))
 
-    def render_side_view(self, width_px: int = 320, height_px: int = 240) -> np.ndarray:
-        """An RGB picture (height × width × 3, uint8) of the scene from a fixed camera beside the table."""
+    def render_side_view(self, width_px: int = 320, height_px: int = 240, eye_m=(1.05, -0.45, 0.55),
+                         look_at_m=(0.45, 0.0, 0.08)) -> np.ndarray:
+        """An RGB picture (height × width × 3, uint8) of the scene from a camera beside the table (at ``eye_m``,
+        looking at ``look_at_m``; the default sees the whole table)."""
         from multifinger.camera import CameraIntrinsics
 
         k = CameraIntrinsics(width_px=width_px, height_px=height_px, fx_px=0.9 * width_px, fy_px=0.9 * width_px,
                              cx_px=width_px / 2, cy_px=height_px / 2)
-        view = pb.computeViewMatrix([1.05, -0.45, 0.55], [0.45, 0.0, 0.08], [0, 0, 1])
+        view = pb.computeViewMatrix(list(eye_m), list(look_at_m), [0, 0, 1])
         _, _, rgba, _, _ = pb.getCameraImage(width_px, height_px, viewMatrix=view, projectionMatrix=k.projection_matrix(),
                                              renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client)
         return np.asarray(rgba, dtype=np.uint8).reshape(height_px, width_px, 4)[..., :3].copy()

@@ -1,4 +1,4 @@
-"""Statistics of protocol episodes and training curves (numpy only).
+"""Statistics of protocol episodes and training curves (numpy; scipy for a t quantile).
 
 An *episode record* is one JSON object a line of an evaluation's ``episodes.jsonl`` with at least
 ``object_id``, ``repeat``, ``seed``, ``success`` and ``reason`` (see ``agents.evaluation``).
@@ -14,6 +14,11 @@ Confidence intervals follow the paper's protocol (Sec. V: every test object run 
 
 Several seeds of a learned recipe are pooled with :func:`pool_seeds`: each seed's evaluation adds its
 repetitions as further columns of one object × episode table.
+
+Aggregate estimators of Agarwal et al. 2021 (implemented here on numpy): :func:`interquartile_mean` and
+:func:`probability_of_improvement` over a runs × objects score matrix (:func:`run_object_scores`), with
+bootstrap intervals over objects.  Paired comparisons use only the episodes both sides hold
+(:func:`shared_episodes`); :func:`best_of` gives the ceiling of a grid of variants run on the same episodes.
 """
 
 from __future__ import annotations
@@ -64,9 +69,10 @@ def read_records(path: str | os.PathLike) -> list[dict]:
 
 
 def read_columns(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The numeric columns of a CSV log (e.g. a training run's ``train.csv``) as float arrays; blank cells → NaN.
+    """The numeric columns of a CSV log (e.g. a training run's ``train.csv``) as float arrays; blank cells → NaN,
+    ``True``/``False`` → 1.0/0.0.
 
-    Columns holding text are left out.
+    Columns holding other text are left out.
     """
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -75,10 +81,19 @@ def read_columns(path: str | os.PathLike) -> dict[str, np.ndarray]:
     out = {}
     for k in rows[0]:
         try:
-            out[k] = np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
+            out[k] = np.array([_cell(r[k]) for r in rows])
         except ValueError:
             continue
     return out
+
+
+def _cell(text: str | None) -> float:
+    """One CSV cell as a number: blank → NaN, ``True``/``False`` → 1.0/0.0 (e.g. a ``success`` column)."""
+    if text in ("", None):
+        return np.nan
+    if text in ("True", "False"):
+        return float(text == "True")
+    return float(text)
 
 
 def by_object(records: Sequence[dict]) -> dict[int, list[dict]]:
@@ -231,6 +246,145 @@ def seed_spread(values: Sequence[float]) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
 
 
+# ------------------------------------------------------------------ episodes shared by two evaluations, a best-of set
+def episode_key(record: dict) -> tuple[int, int, int]:
+    """The identity of a protocol episode: ``(object_id, repeat, seed)``."""
+    return int(record["object_id"]), int(record["repeat"]), int(record["seed"])
+
+
+def shared_episodes(a: Sequence[Sequence[dict]], b: Sequence[Sequence[dict]]) -> tuple[list[list[dict]], list[list[dict]]]:
+    """The runs of ``a`` and of ``b`` (each a list of runs: one evaluation per seed) cut to the episodes
+    (:func:`episode_key`) that the other side holds too; runs left empty are dropped.
+
+    A paired comparison is made only on these: the same object, repetition and episode seed on both sides.
+    """
+    ka = {episode_key(r) for rs in a for r in rs}
+    kb = {episode_key(r) for rs in b for r in rs}
+    cut_a = [[r for r in rs if episode_key(r) in kb] for rs in a]
+    cut_b = [[r for r in rs if episode_key(r) in ka] for rs in b]
+    return [rs for rs in cut_a if rs], [rs for rs in cut_b if rs]
+
+
+def best_of(record_sets: Sequence[Sequence[dict]], failure: str = "no_variant_succeeded") -> list[dict]:
+    """One record per episode that every set holds, successful when *any* set succeeded in it.
+
+    This is the ceiling of a grid of open-loop variants run on the same episodes (what picking the right
+    variant per episode could reach).  A failed episode gets the reason ``failure``; records are in the
+    order of the first set.
+    """
+    if not record_sets:
+        return []
+    keys = set.intersection(*({episode_key(r) for r in rs} for rs in record_sets))
+    ok: dict[tuple[int, int, int], bool] = {}
+    for rs in record_sets:
+        for r in rs:
+            k = episode_key(r)
+            if k in keys:
+                ok[k] = ok.get(k, False) or bool(r["success"])
+    out = []
+    for r in record_sets[0]:
+        k = episode_key(r)
+        if k in keys:
+            out.append({"object_id": k[0], "repeat": k[1], "seed": k[2], "success": ok[k],
+                        "reason": "success" if ok[k] else failure})
+    return out
+
+
+# ------------------------------------------------------------------ aggregate estimators over runs and objects
+def run_object_scores(table: SuccessTable) -> np.ndarray:
+    """Runs × objects: each run's mean success on each object over its repetitions (NaN where it has none).
+
+    The score matrix of the aggregate estimators below: the *runs* are the training seeds of a recipe (one
+    run for a scripted policy), the *tasks* are the objects.
+    """
+    runs = sorted({run for run, _ in table.columns})
+    out = np.full((len(runs), len(table.object_ids)), np.nan)
+    for i, run in enumerate(runs):
+        cols = [j for j, (r, _) in enumerate(table.columns) if r == run]
+        block = table.success[:, cols]
+        has = ~np.isnan(block).all(axis=1)
+        out[i, has] = np.nanmean(block[has], axis=1)
+    return out
+
+
+def _complete_columns(*scores: np.ndarray) -> list[np.ndarray]:
+    """The objects (columns) that have a score in every run of every matrix."""
+    ok = np.ones(scores[0].shape[1], bool)
+    for s in scores:
+        ok &= ~np.isnan(s).any(axis=0)
+    return [s[:, ok] for s in scores]
+
+
+def _trimmed_mean_rows(values: np.ndarray) -> np.ndarray:
+    """Mean of the middle 50 % of each row: ``floor(n / 4)`` values cut from each end of the sorted row."""
+    n = values.shape[1]
+    k = n // 4
+    return np.sort(values, axis=1)[:, k: n - k].mean(axis=1)
+
+
+def interquartile_mean(scores: np.ndarray) -> float:
+    """Interquartile mean (IQM) of a runs × objects score matrix (:func:`run_object_scores`), Agarwal et al. 2021.
+
+    R. Agarwal, M. Schwarzer, P. S. Castro, A. Courville, M. G. Bellemare, "Deep Reinforcement Learning at the
+    Edge of the Statistical Precipice", NeurIPS 2021: the mean of the middle 50 % of all run × task scores,
+    pooled — ``floor(n / 4)`` of the ``n`` sorted scores are cut from each end (the 25 % trimmed mean).  Only
+    objects with a score in every run count.  NaN for no score.
+    """
+    (s,) = _complete_columns(np.asarray(scores, float))
+    return float(_trimmed_mean_rows(s.reshape(1, -1))[0]) if s.size else float("nan")
+
+
+def interquartile_mean_ci(scores: np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
+                          level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap CI of :func:`interquartile_mean`, resampling objects (columns; each with all its runs).
+
+    Agarwal et al. resample the runs within each task; here the objects are resampled, as for every other
+    interval of this module, because the objects are the main source of variance (a scripted policy has one
+    run).  Fewer than two objects: the IQM itself.
+    """
+    (s,) = _complete_columns(np.asarray(scores, float))
+    if s.shape[1] < 2:
+        m = interquartile_mean(s) if s.size else float("nan")
+        return m, m
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, s.shape[1], size=(n_boot, s.shape[1]))
+    boot = _trimmed_mean_rows(s[:, idx].transpose(1, 0, 2).reshape(n_boot, -1))
+    lo, hi = np.quantile(boot, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def _improvement_per_object(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per object: the share of (run of x, run of y) pairs in which x scores higher, ties counting half."""
+    gt = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+    eq = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+    return gt + 0.5 * eq
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) of Agarwal et al. 2021 for two runs × objects score matrices over the same objects (columns).
+
+    For each object, the probability that a run of ``x`` scores higher than a run of ``y`` (the Mann-Whitney
+    U statistic divided by the number of run pairs; a tie counts one half), averaged over the objects that
+    have scores in every run of both.  0.5: neither is better.  NaN when no object is shared.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"the score matrices cover {x.shape[1]} and {y.shape[1]} objects (expected the same objects)")
+    x, y = _complete_columns(x, y)
+    return float(_improvement_per_object(x, y).mean()) if x.shape[1] else float("nan")
+
+
+def probability_of_improvement_ci(x: np.ndarray, y: np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
+                                  level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap CI of :func:`probability_of_improvement`, resampling the objects jointly for both."""
+    x, y = _complete_columns(np.asarray(x, float), np.asarray(y, float))
+    p = _improvement_per_object(x, y)
+    if len(p) < 2:
+        m = float(p.mean()) if len(p) else float("nan")
+        return m, m
+    return _percentile_bootstrap(p, n_boot, seed, level)
+
+
 # ------------------------------------------------------------------ training curves
 def moving_average(y: np.ndarray, window: int) -> np.ndarray:
     """Trailing moving average over ``window`` entries, NaNs ignored (NaN where a window holds none)."""
@@ -256,6 +410,34 @@ def curve_mean_std(runs: Sequence[dict[str, np.ndarray]], key: str, window: int,
         ys.append(np.interp(grid, r["step"][ok], y[ok], left=np.nan, right=np.nan))
     ys = np.array(ys)
     return np.nanmean(ys, 0), np.nanstd(ys, 0)
+
+
+def curve_ci(runs: Sequence[dict[str, np.ndarray]], key: str, window: int, grid: np.ndarray,
+             level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs (seeds) of column ``key`` (smoothed as in :func:`curve_mean_std`) and its Student-t
+    confidence band, ``mean ± t(level, n - 1) · sd / sqrt(n)`` with ``n`` the runs that reach a grid point;
+    the band is the mean itself where only one run does."""
+    ys = []
+    for r in runs:
+        y = moving_average(r[key], window)
+        ok = np.isfinite(y) & np.isfinite(r["step"])
+        ys.append(np.interp(grid, r["step"][ok], y[ok], left=np.nan, right=np.nan) if ok.any()
+                  else np.full(len(grid), np.nan))
+    ys = np.array(ys)
+    n = np.isfinite(ys).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n > 0, np.nansum(ys, 0) / np.maximum(n, 1), np.nan)
+        sq = np.nansum((ys - mean) ** 2, 0)
+        sd = np.sqrt(np.where(n > 1, sq / np.maximum(n - 1, 1), 0.0))
+    half = np.array([_t_quantile(1 - (1 - level) / 2, int(k) - 1) if k > 1 else 0.0 for k in n]) * sd / np.sqrt(np.maximum(n, 1))
+    return mean, mean - half, mean + half
+
+
+def _t_quantile(p: float, dof: int) -> float:
+    """The ``p`` quantile of Student's t distribution with ``dof`` degrees of freedom."""
+    from scipy.stats import t
+
+    return float(t.ppf(p, dof))
 
 
 # ------------------------------------------------------------------ presentation

@@ -6,14 +6,14 @@
    (log: ``--log-dir``/ma_<variant>_seed<S>.log);
 2. evaluate every final policy with the paper's protocol (100 test objects × 5 repetitions, the
    episode seeds of the SAC and baseline evaluations; each evaluation resumes where it stopped);
-3. write ``<results>/summary.json`` and ``<results>/table.md``: per variant the pooled success with a
-   95 % bootstrap CI over objects, every seed, training wall-clock; the baseline and single-agent
-   SAC rows come from ``<sac-results>/summary.json`` when it exists for the same protocol, and paired
-   differences from their per-episode files when those exist too.
+3. copy the small files into ``<results>/`` and write the report of them and of ``<sac-results>/`` (the
+   baseline and single-agent SAC rows), ``<results>/report/`` (``multifinger report``): per variant the pooled
+   success with a 95 % bootstrap CI over objects, every seed, the paired difference from ``--reference``
+   (single-agent SAC) on the same episodes, training curves, success per object, failure reasons.
 
     python scripts/ablate_multiagent.py                          # everything (hours: see docs/multiagent.md)
-    python scripts/ablate_multiagent.py --stage summary          # re-tabulate what exists under --runs
-    python scripts/ablate_multiagent.py --stage table            # re-tabulate the copies in --results (no runs needed)
+    python scripts/ablate_multiagent.py --stage summary          # only copy what exists under --runs and report it
+    python scripts/ablate_multiagent.py --stage table            # rebuild the report from the copies in --results
     python scripts/ablate_multiagent.py --variants masac_shared --seeds 0 --steps 200 --limit 1 --repeats 1 \\
         --runs runs/scratch/ma_smoke --results runs/scratch/ma_smoke/results    # a smoke test
 """
@@ -21,17 +21,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from multifinger import stats  # noqa: E402
 
 VARIANTS: dict[str, Path] = {  # name → its recipe (algorithm and finger sharing)
     "masac_shared": ROOT / "configs" / "paper-masac.yaml",
@@ -119,121 +115,40 @@ def stage_eval(args: argparse.Namespace) -> None:
             print(f"[eval] {v} seed {s}: success {100 * r['mean_success']:.1f}%  wall {r.get('wall_s')} s", flush=True)
 
 
-# ------------------------------------------------------------------ 3. summary
-def reference_rows(args: argparse.Namespace) -> tuple[dict, dict[str, stats.SuccessTable]]:
-    """Baseline and SAC entries of ``<sac-results>/summary.json`` (same protocol only) and their success tables."""
-    from agents.recipes import protocol_suffix
-
-    path = Path(args.sac_results) / "summary.json"
-    if not path.exists():
-        return {}, {}
-    s = json.loads(path.read_text())
-    same = (s.get("repeats"), s.get("limit"), s.get("planner")) == (args.repeats, args.limit, args.planner)
-    if not same:
-        print(f"[summary] {path} is another protocol (repeats {s.get('repeats')}, limit {s.get('limit')}, "
-              f"planner {s.get('planner')}): its rows are left out")
-        return {}, {}
-    rows = {k: s[k] for k in ("baseline", "sac") if k in s}
-    tables: dict[str, stats.SuccessTable] = {}
-    suffix = protocol_suffix(args.limit, args.repeats)
-    base = stats.read_records(Path(args.sac_results) / f"eval_baseline{suffix}" / "episodes.jsonl")
-    if base:
-        tables["baseline"] = stats.success_table(base)
-    sac = [r for seed in s.get("seeds", []) if (r := stats.read_records(
-        Path(args.sac_results) / f"eval_sac_{s.get('tag', 'paper')}_seed{seed}{suffix}" / "episodes.jsonl"))]
-    if sac:
-        tables["sac"] = stats.pool_seeds(sac)
-    return rows, tables
-
-
-def _json(path: Path) -> dict:
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
+# ------------------------------------------------------------------ 3. report
 def stage_summary(args: argparse.Namespace) -> dict:
-    """Write ``summary.json`` and ``table.md`` into ``--results`` and copy the small files there.
+    """Copy the runs' small files into ``--results``, then write the report of ``--results`` and ``--sac-results``
+    (the baseline and single-agent SAC) into ``--results``/report (``multifinger report``), ``--reference`` as the
+    reference; returns the report's table.
 
-    With ``--stage table`` the records are read from those copies instead and nothing is copied.
+    With ``--stage table`` nothing is copied: the report is rebuilt from the records already in ``--results``.
     """
-    from agents.recipes import run_entry
-    from multifinger.atomic import atomic_write_json, atomic_write_text
+    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files
+    from agents.report import TABLE_HEADER, build_report, markdown_table, table_cells
 
     res = Path(args.results)
     res.mkdir(parents=True, exist_ok=True)
-    copy = args.stage != "table"
-    refs, ref_tables = reference_rows(args)
-    out: dict = {"steps": args.steps, "seeds": args.seeds, "repeats": args.repeats, "limit": args.limit,
-                 "planner": args.planner, "reference": refs, "variants": {}}
-    for v in args.variants:
-        cfg = args.recipes[v]
-        entry: dict = {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "runs": {}}
-        runs = []
-        for s in args.seeds:
-            rd, ed = Path(args.runs) / v / f"seed{s}", eval_dir(args, v, s)
-            if not copy:
-                rd, ed = res / f"train_{v}_seed{s}", res / f"eval_{ed.name}"
-            run, recs = run_entry(rd, ed, res / f"train_{v}_seed{s}" if copy else None,
-                                  res / f"eval_{ed.name}" if copy else None)
-            if recs:
-                runs.append(recs)
-            entry["runs"][str(s)] = run
-        if runs:
-            pooled = stats.pool_seeds(runs)
-            seed_means = [r["mean_success"] for r in entry["runs"].values() if "mean_success" in r]
-            walls = [r["train_wall_s"] for r in entry["runs"].values() if "train_wall_s" in r]
-            entry["pooled"] = {"seeds_evaluated": len(runs), "episodes": sum(map(len, runs)),
-                               "mean_success": stats.mean_success([r for rs in runs for r in rs]),
-                               "ci95_bootstrap_objects": stats.table_ci(pooled),
-                               "seed_mean_std": list(stats.seed_spread(seed_means)),
-                               "train_wall_s_mean": float(np.mean(walls)) if walls else None}
-            for name, table in ref_tables.items():  # paired over objects (same objects and episode seeds)
-                entry["pooled"][f"minus_{name}"] = dict(zip(("mean", "ci_lo", "ci_hi"),
-                                                            stats.paired_diff_ci(pooled, table)))
-        out["variants"][v] = entry
-    atomic_write_json(res / "summary.json", out)
-    table = render_table(out)
-    atomic_write_text(res / "table.md", table)
-    print(table)
-    return out
-
-
-def render_table(s: dict) -> str:
-    """The markdown table of the ablation."""
-    lines = [f"# Multi-agent ablation — planner {s['planner']}, {s['steps']} steps, seeds {s['seeds']}, "
-             f"test split × {s['repeats']} repetitions" + (f", first {s['limit']} objects" if s["limit"] else ""), "",
-             "| policy | seeds | episodes | success % | 95 % CI (bootstrap over objects) | − baseline (paired 95 % CI) "
-             "| − SAC (paired 95 % CI) | train wall-clock per seed | train steps/s |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    ref = s.get("reference", {})
-    if "baseline" in ref:
-        b = ref["baseline"]
-        lines.append(stats.md_row(["baseline synergy", "—", b["episodes"], stats.fmt_pct(b["mean_success"]),
-                                   stats.fmt_ci(b["ci95_bootstrap_objects"]), "", "", "—", "—"]))
-    if "sac" in ref:
-        a = ref["sac"]
-        lines.append(stats.md_row(["SAC (single agent)", a["seeds_evaluated"], a["episodes"], stats.fmt_pct(a["mean_success"]),
-                                   stats.fmt_ci(a["ci95_bootstrap_objects"]), "", "", "", ""]))
-    for v, e in s["variants"].items():
-        p = e.get("pooled")
-        walls = [r["train_wall_s"] for r in e["runs"].values() if "train_wall_s" in r]
-        rates = [r["train_steps_per_s"] for r in e["runs"].values() if r.get("train_steps_per_s")]
-        wall = f"{np.mean(walls) / 60:.1f} min" if walls else "—"
-        rate = f"{np.mean(rates):.1f}" if rates else "—"
-        if p:
-            lines.append(f"| **{v}** | {p['seeds_evaluated']} | {p['episodes']} | **{stats.fmt_pct(p['mean_success'])}** "
-                         f"(seed mean ± sd {stats.fmt_pct(p['seed_mean_std'][0])} ± {stats.fmt_pct(p['seed_mean_std'][1])}) | "
-                         f"{stats.fmt_ci(p['ci95_bootstrap_objects'])} | {stats.fmt_diff(p.get('minus_baseline'))} | {stats.fmt_diff(p.get('minus_sac'))} | "
-                         f"{wall} | {rate} |")
-        else:
-            lines.append(f"| {v} | — | — | not evaluated | | | | {wall} | {rate} |")
-        for seed, r in e["runs"].items():
-            if "mean_success" in r:
-                lines.append(f"| &nbsp;&nbsp;{v} seed {seed} | 1 | {r['episodes']} | {stats.fmt_pct(r['mean_success'])} | "
-                             f"{stats.fmt_ci(r['ci95_bootstrap_objects'])} | | | {r.get('train_wall_s', '—')} s | "
-                             f"{r.get('train_steps_per_s', '—')} |")
-    lines += ["", "MASAC: critics on the global state S and the joint action; ISAC: each agent's critic on its own "
-              "observation and action. shared/unshared: one actor/critic for the four fingers, or one each.", ""]
-    return "\n".join(lines) + "\n"
+    if args.stage != "table":
+        for v in args.variants:
+            for s in args.seeds:
+                rd, ed = Path(args.runs) / v / f"seed{s}", eval_dir(args, v, s)
+                if (rd / "summary.json").exists():
+                    copy_files(rd, res / f"train_{v}_seed{s}", TRAIN_FILES)
+                if (ed / "episodes.jsonl").exists():
+                    copy_files(ed, res / f"eval_{ed.name}", EVAL_FILES)
+    paths, reference = [res], args.reference
+    if Path(args.sac_results).is_dir():
+        paths.append(Path(args.sac_results))
+    else:
+        print(f"[report] no {args.sac_results}: the report has no baseline and SAC rows and no reference")
+        reference = None
+    table = build_report(paths, res / "report", reference=reference, media=False,
+                         title="Multi-agent ablation: MASAC / ISAC × finger sharing")
+    print(markdown_table(TABLE_HEADER, [table_cells(e, table["reference"]) for e in table["rows"]]))
+    print("MASAC: critics on the global state S and the joint action; ISAC: each agent's critic on its own "
+          "observation and action. shared/unshared: one actor/critic for the four fingers, or one each.")
+    print(f"report: {res / 'report' / 'index.html'}")
+    return table
 
 
 # ------------------------------------------------------------------ main
@@ -241,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
     """Parse the arguments and run the chosen stages."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", choices=["all", "train", "eval", "summary", "table"], default="all",
-                   help="table: summary.json and table.md from the copies in --results (nothing trained, evaluated or copied)")
+                   help="table: the report from the copies in --results (nothing trained, evaluated or copied)")
     p.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
@@ -251,7 +166,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--eval-workers", type=int, default=2)
     p.add_argument("--runs", default=str(ROOT / "runs" / "multiagent"))
     p.add_argument("--results", default=str(ROOT / "results" / "multiagent-ablation"))
-    p.add_argument("--sac-results", default=str(ROOT / "results" / "paper-reproduction"), help="where the SAC/baseline summary is")
+    p.add_argument("--sac-results", default=str(ROOT / "results" / "paper-reproduction"),
+                   help="the baseline and single-agent SAC records (scripts/reproduce_paper.py's --results)")
+    p.add_argument("--reference", default="sac_paper",
+                   help="the report's reference row (by name, e.g. baseline): the others' paired differences are from it")
     p.add_argument("--log-dir", default=str(ROOT / "runs" / "multiagent" / "logs"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)

@@ -6,37 +6,29 @@
    ``--train-jobs`` at a time, each in its own process (log: ``--log-dir``/sac_<tag>_seed<S>.log);
 2. evaluate every seed's final policy with the paper's protocol (100 test objects × 5 repetitions)
    and the baseline synergy on the same objects and episode seeds (the evaluator resumes);
-3. write ``<results>/summary.json`` and ``<results>/table.md`` (paper: baseline 43.2 %, SAC 58.4 %),
-   and copy the small files (CSV logs, per-episode JSONL, summaries) into ``<results>/``.
+3. copy the small files (CSV logs, per-episode JSONL, summaries) into ``<results>/`` and write their report,
+   ``<results>/report/`` (``multifinger report``: the comparison table with paired differences from the
+   baseline, training curves, success per object, failure reasons; paper: baseline 43.2 %, SAC 58.4 %).
 
     python scripts/reproduce_paper.py                      # everything, paper settings
-    python scripts/reproduce_paper.py --stage summary      # only re-tabulate what exists under --runs
-    python scripts/reproduce_paper.py --stage table        # re-tabulate the copies in --results (no runs needed)
+    python scripts/reproduce_paper.py --stage summary      # only copy what exists under --runs and report it
+    python scripts/reproduce_paper.py --stage table        # rebuild the report from the copies in --results
     python scripts/reproduce_paper.py --config configs/step-0.2s.yaml --tag dt02   # a variant (own folders)
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from multifinger import stats  # noqa: E402
 
 PAPER = {"baseline": 0.432, "sac": 0.584}  # paper Sec. V / abstract
 PAPER_RECIPE = ROOT / "configs" / "paper-sac.yaml"  # the paper's settings
-
-
-def _sha256(path: Path) -> str | None:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.exists() else None
 
 
 # ------------------------------------------------------------------ 1. training
@@ -137,128 +129,36 @@ def stage_eval(args: argparse.Namespace, run_dir: Path) -> None:
         print(f"[eval] {name}: success {100 * s['mean_success']:.1f}%  wall {s.get('wall_s')} s", flush=True)
 
 
-# ------------------------------------------------------------------ 3. summary
-def _sources(args: argparse.Namespace, run_dir: Path) -> tuple:
-    """``(eval folder of NAME, train folder of seed S)`` functions: the runs, or their copies in ``--results`` for ``--stage table``."""
-    res = Path(args.results)
-    if args.stage == "table":
-        return (lambda name: res / f"eval_{_eval_dir(args, name).name}"), (lambda s: res / f"train_{args.tag}_seed{s}")
-    return (lambda name: _eval_dir(args, name)), (lambda s: run_dir / f"seed{s}")
-
-
-def _json(path: Path) -> dict:
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
+# ------------------------------------------------------------------ 3. report
 def stage_summary(args: argparse.Namespace, run_dir: Path) -> dict:
-    """Write ``summary.json`` and ``table.md`` into ``--results`` and copy the small files there.
+    """Copy the runs' small files into ``--results``, then write the report of ``--results`` into
+    ``--results``/report (``multifinger report``: index.html, report.md, table.json, figures/), the baseline
+    as the reference; returns the report's table.
 
-    With ``--stage table`` the records are read from those copies instead and nothing is copied.
+    With ``--stage table`` nothing is copied: the report is rebuilt from the records already in ``--results``.
     """
-    from agents.recipes import EVAL_FILES, copy_files, protocol_suffix, run_entry
-    from multifinger.atomic import atomic_write_json, atomic_write_text
-    from multifinger.reward import RewardConfig
+    from agents.recipes import EVAL_FILES, TRAIN_FILES, copy_files, protocol_suffix
+    from agents.report import TABLE_HEADER, build_report, markdown_table, table_cells
 
     res = Path(args.results)
     res.mkdir(parents=True, exist_ok=True)
-    copy = args.stage != "table"
-    cfg = args.recipe
-    w2 = cfg.task.reward.w2
-    eval_src, train_src = _sources(args, run_dir)
-    base_dir = eval_src("baseline")
-    base = stats.read_records(base_dir / "episodes.jsonl")
     screen = protocol_suffix(args.limit, args.repeats)
-    if not base and screen:
-        # a screening run: the full baseline evaluation's first repetitions use the very same episode seeds
-        full = res / "eval_baseline" if args.stage == "table" else Path(args.runs) / "eval" / "baseline"
-        ids = None
-        if args.limit is not None:
-            from multifinger.objects import load_split
-
-            ids = {e.object_id for e in load_split("test")[: args.limit]}
-        base = [r for r in stats.read_records(full / "episodes.jsonl")
-                if r["repeat"] < args.repeats and (ids is None or r["object_id"] in ids)]
-        if base:
-            base_dir = full
-    base_table = stats.success_table(base)
-    sac_runs = []
-    out: dict = {"tag": args.tag, "planner": args.planner, "steps": args.steps, "seeds": args.seeds,
-                 "repeats": args.repeats, "limit": args.limit, "task_overrides": _task_overrides(args),
-                 "reward_scale": cfg.reward_scale, "reward_w2_per_m": None if w2 == RewardConfig().w2 else w2,
-                 "kt_scale": cfg.kt_scale, "phi_residual_rad": cfg.task.phi_residual_rad, "paper": PAPER,
-                 "ggcnn_weights_sha256_16": _sha256(ROOT / "multifinger/vision/weights/ggcnn_sim.pt"), "runs": {}}
-    if base:
-        bs = _json(base_dir / "summary.json")
-        out["baseline"] = {**stats.success_summary(base), "eval_wall_s": bs.get("wall_s"), "eval_workers": bs.get("workers")}
-        if copy:
-            copy_files(base_dir, res / f"eval_{base_dir.name}", EVAL_FILES)
-    for s in args.seeds:
-        rd, ed = train_src(s), eval_src(f"sac_{args.tag}_seed{s}")
-        entry, recs = run_entry(rd, ed, res / f"train_{args.tag}_seed{s}" if copy else None,
-                                res / f"eval_{ed.name}" if copy else None)
-        if recs:
-            sac_runs.append(recs)
-            entry["mean_agent_steps"] = float(np.mean([r["agent_steps"] for r in recs]))
-            if base:
-                entry["minus_baseline"] = _paired(stats.success_table(recs), base_table)
-        out["runs"][str(s)] = entry
-    if sac_runs:
-        pooled = stats.pool_seeds(sac_runs)
-        seed_means = [e["mean_success"] for e in out["runs"].values() if "mean_success" in e]
-        out["sac"] = {"seeds_evaluated": len(sac_runs), "episodes": sum(map(len, sac_runs)),
-                      "mean_success": stats.mean_success([r for rs in sac_runs for r in rs]),
-                      "seed_mean_std": list(stats.seed_spread(seed_means)),
-                      "ci95_bootstrap_objects": stats.table_ci(pooled)}
-        if base:
-            d = _paired(pooled, base_table)
-            out["sac_minus_baseline"] = {**d, "target_met": bool(d["mean"] >= 0.10 and d["ci_lo"] > 0 and
-                                                                 out["sac"]["ci95_bootstrap_objects"][0] >
-                                                                 out["baseline"]["ci95_bootstrap_objects"][1])}
-    name = "summary.json" if args.tag == "paper" and not screen else f"summary_{args.tag}{screen}.json"
-    atomic_write_json(res / name, out)
-    table = render_table(out)
-    atomic_write_text(res / ("table.md" if args.tag == "paper" and not screen else f"table_{args.tag}{screen}.md"), table)
-    print(table)
-    return out
-
-
-def _paired(a, b) -> dict:
-    return dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(a, b)))
-
-
-def render_table(s: dict) -> str:
-    """The markdown table of one summary."""
-    lines = [f"# SAC vs baseline — tag `{s['tag']}`, planner {s['planner']}, {s['steps']} steps, "
-             f"test split × {s['repeats']} repetitions" + (f", first {s['limit']} objects" if s['limit'] else ""),
-             "", f"task overrides: {s['task_overrides'] or 'none'}; reward scale {s['reward_scale']}; "
-             f"w2 per m: {s.get('reward_w2_per_m') or 'default (1)'}; κ/τ factor in the nets: {s.get('kt_scale', 1.0)}; "
-             f"φ residual: {s.get('phi_residual_rad') or 'none (Eq. 8 absolute)'}", "",
-             "| policy | episodes | success % (ours) | 95 % CI (bootstrap over objects) | paper % | train wall-clock | eval wall-clock |",
-             "|---|---|---|---|---|---|---|"]
-    b = s.get("baseline")
-    if b:
-        lines.append(f"| baseline synergy | {b['episodes']} | {stats.fmt_pct(b['mean_success'])} | {stats.fmt_ci(b['ci95_bootstrap_objects'])} | "
-                     f"{stats.fmt_pct(PAPER['baseline'])} | — | {b.get('eval_wall_s')} s ({b.get('eval_workers')} workers) |")
-    for seed, e in s["runs"].items():
-        if "mean_success" in e or "train_wall_s" in e:
-            lines.append(f"| SAC seed {seed} | {e.get('episodes', '—')} | {stats.fmt_pct(e.get('mean_success'))} | "
-                         f"{stats.fmt_ci(e.get('ci95_bootstrap_objects'))} | | {e.get('train_wall_s', '—')} s | "
-                         f"{e.get('eval_wall_s', '—')} s ({e.get('eval_workers', '—')} workers) |")
-    if "sac" in s:
-        a = s["sac"]
-        lines.append(f"| **SAC, {a['seeds_evaluated']} seeds pooled** | {a['episodes']} | **{stats.fmt_pct(a['mean_success'])}** "
-                     f"(seed mean ± sd {stats.fmt_pct(a['seed_mean_std'][0])} ± {stats.fmt_pct(a['seed_mean_std'][1])}) | "
-                     f"{stats.fmt_ci(a['ci95_bootstrap_objects'])} | {stats.fmt_pct(PAPER['sac'])} | | |")
-    if "sac_minus_baseline" in s:
-        d = s["sac_minus_baseline"]
-        lines += ["", f"SAC − baseline: {100 * d['mean']:+.1f} points, paired 95 % CI [{100 * d['ci_lo']:+.1f}, "
-                      f"{100 * d['ci_hi']:+.1f}] (paper: +15.2).  Target (≥ 10 points, CIs apart): "
-                      f"{'met' if d['target_met'] else 'NOT met'}."]
-    reasons = [("baseline", b.get("failure_reasons") if b else None)] + \
-              [(f"SAC seed {k}", e.get("failure_reasons")) for k, e in s["runs"].items()]
-    lines += ["", "Failure reasons (episodes):", ""]
-    lines += [f"- {n}: {r}" for n, r in reasons if r]
-    return "\n".join(lines) + "\n"
+    if args.stage != "table":
+        for s in args.seeds:
+            if (run_dir / f"seed{s}" / "summary.json").exists():
+                copy_files(run_dir / f"seed{s}", res / f"train_{args.tag}_seed{s}", TRAIN_FILES)
+        for name in [f"sac_{args.tag}_seed{s}" for s in args.seeds] + ["baseline"]:
+            src = _eval_dir(args, name)
+            if (src / "episodes.jsonl").exists():
+                copy_files(src, res / f"eval_{src.name}", EVAL_FILES)
+    # a screening run pairs with the full baseline's episodes of the same objects and repetitions
+    reference = next((n for n in ("baseline", f"baseline{screen}") if (res / f"eval_{n}" / "episodes.jsonl").exists()), None)
+    table = build_report([res], res / "report", reference=reference, media=False,
+                         title="SAC and the baseline synergy on the paper's protocol")
+    print(markdown_table(TABLE_HEADER, [table_cells(e, table["reference"]) for e in table["rows"]]))
+    print(f"paper (Sec. V): baseline {100 * PAPER['baseline']:.1f} %, SAC {100 * PAPER['sac']:.1f} %; "
+          f"report: {res / 'report' / 'index.html'}")
+    return table
 
 
 # ------------------------------------------------------------------ main
@@ -268,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", choices=["all", "train", "eval", "summary", "table"], default="all",
-                   help="table: summary.json and table.md from the copies in --results (nothing trained, evaluated or copied)")
+                   help="table: the report from the copies in --results (nothing trained, evaluated or copied)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--config", default=str(PAPER_RECIPE), type=lambda text: str(Path(config_file(text)).resolve()),

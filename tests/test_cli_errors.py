@@ -157,6 +157,59 @@ def test_train_with_a_bad_config_file_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+# ------------------------------------------------------------------ report and episode
+def _results(tmp_path: Path) -> Path:
+    """One hand-made evaluation folder (a baseline on one test object)."""
+    ev = tmp_path / "results" / "eval_baseline"
+    ev.mkdir(parents=True)
+    spec = {"policy": "baseline", "split": "test", "repeats": 1, "limit": 1, "base_seed": 0, "planner": "ggcnn",
+            "policy_kwargs": {}, "task_overrides": {}}
+    (ev / "meta.json").write_text(json.dumps({"spec": spec}))
+    (ev / "episodes.jsonl").write_text(json.dumps({"object_id": 0, "repeat": 0, "seed": 1, "success": True,
+                                                   "reason": "success"}) + "\n")
+    return tmp_path / "results"
+
+
+@pytest.mark.parametrize("argv, fragments", [
+    (["report", "MISSING", "--out", "OUT"], ["PATH", "MISSING", "existing folder"]),
+    (["report", "RESULTS", "--out", "OUT", "--reference", "nope"], ["--reference", "'nope'", "baseline"]),
+    (["report", "RESULTS", "--out", "OUT", "--media-for", "nope"], ["--media-for", "'nope'", "baseline"]),
+    (["report", "RESULTS", "--out", "OUT", "--no-media", "--media-for", "baseline"], ["--media-for", "--no-media"]),
+    (["report", "RESULTS", "--out", "OUT", "--window", "0"], ["--window", "'0'", "positive integer"]),
+    (["report", "RESULTS", "--out", "OUT", "--table", "table.txt"], ["--table", "table.txt", ".json"]),
+    (["report", "EMPTY", "--out", "OUT"], ["no evaluation", "EMPTY"]),
+    (["report", "BADMETA", "--out", "OUT"], ["meta.json", "not valid JSON"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--out", "OUT.txt"], ["--out", "OUT.txt", ".png, .gif, .mp4"]),
+    (["episode", "--policy", "baseline", "--object", "99999", "--out", "OUT.png"], ["--object", "99999", "no split"]),
+    (["episode", "--policy", "baseline", "--object", "1", "--out", "OUT.png"], ["--object 1", "test split"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--seed", "1", "--repeat", "2", "--out", "OUT.png"],
+     ["--repeat", "--seed"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--seed", "-1", "--out", "OUT.png"], ["--seed", "'-1'", "non-negative"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--fps", "0", "--out", "OUT.png"], ["--fps", "'0'", "positive integer"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--fps", "500", "--out", "OUT.png"], ["--fps", "'500'", "1 to 60"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--frames", "1", "--out", "OUT.png"], ["--frames", "'1'", "2 to 12"]),
+    (["episode", "--policy", "baseline", "--object", "0"], ["--out", "--gui"]),
+    (["episode", "--policy", "nope", "--object", "0", "--out", "OUT.png"], ["'nope'", "baseline", "sac"]),
+    (["episode", "--policy", "sac", "--object", "0", "--out", "OUT.png"], ["sac", "checkpoint"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--set", "max_steps=abc", "--out", "OUT.png"],
+     ["max_steps", "abc", "int"]),
+    (["episode", "--policy", "baseline", "--object", "0", "--split", "nope", "--out", "OUT.png"], ["--split", "'nope'"]),
+])
+def test_report_and_episode_refuse_bad_values_in_one_line(argv, fragments, tmp_path, capsys):
+    results = _results(tmp_path)
+    (tmp_path / "empty").mkdir()
+    bad = tmp_path / "bad" / "eval"
+    bad.mkdir(parents=True)
+    (bad / "meta.json").write_text("{not json")
+    (bad / "episodes.jsonl").write_text("")
+    names = {"RESULTS": results, "MISSING": tmp_path / "missing", "EMPTY": tmp_path / "empty", "BADMETA": tmp_path / "bad",
+             "OUT": tmp_path / "out", "OUT.txt": tmp_path / "out.txt", "OUT.png": tmp_path / "out.png"}
+    code, _, err = run([names.get(a, a) for a in argv], capsys)
+    fragments = [str(names[f]) if f in names else f for f in fragments]
+    assert_one_line_error(code, err, *fragments)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "out.png").exists()  # refused before anything was written
+
+
 # ------------------------------------------------------------------ errors that are not bad input, --debug
 def test_debug_prints_the_traceback(tmp_path, capsys):
     code, _, err = run(["--debug", "evaluate", "--policy", "nope", "--out", tmp_path / "e"], capsys)
@@ -189,7 +242,7 @@ def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
 def test_help_on_every_sub_command_names_every_option_and_its_default(monkeypatch, capsys):
     monkeypatch.setenv("COLUMNS", "2000")  # no wrapping: every option and default on its line
     commands = dict(_commands(build_parser()))
-    assert {("evaluate",), ("train",), ("quickstart",), ("bench",), ("lift-test",),
+    assert {("evaluate",), ("train",), ("quickstart",), ("bench",), ("lift-test",), ("report",), ("episode",),
             ("vision", "train"), ("vision", "evaluate"), ("vision", "show")} <= set(commands)
     for path, parser in commands.items():
         code, out, err = run([*path, "--help"], capsys)

@@ -250,14 +250,14 @@ def test_checker_catches_violations_injected_into_a_copy_of_the_project(tmp_path
 
     line_mf = append("multifinger/geometry.py", "\n\ndef _injected():\n    import pettingzoo\n")
     line_ag = append("agents/baseline.py", "\n\ndef _injected():\n    import pybullet as pb\n")
-    line_sc = append("scripts/plot_training.py", "import failures_per_object\n")
+    line_sc = append("scripts/soak.py", "import probe_memory\n")
     _write(tmp_path, "multifinger/_injected_a.py", "from multifinger import _injected_b\n")
     _write(tmp_path, "multifinger/_injected_b.py", "def f():\n    from . import _injected_a\n")
     new_layers = set(layer_violations(tmp_path)) - before_layers
     assert new_layers == {
         f"multifinger/geometry.py:{line_mf} imports pettingzoo (multifinger/ must not import pettingzoo)",
         f"agents/baseline.py:{line_ag} imports pybullet (agents/ must not import pybullet)",
-        f"scripts/plot_training.py:{line_sc} imports scripts.failures_per_object (a script must not import another script)"}
+        f"scripts/soak.py:{line_sc} imports scripts.probe_memory (a script must not import another script)"}
     assert set(import_cycles(tmp_path)) - before_cycles == {
         "cycle multifinger._injected_a <-> multifinger._injected_b: multifinger/_injected_a.py:1 imports "
         "multifinger._injected_b; multifinger/_injected_b.py:2 imports multifinger._injected_a"}

@@ -1,5 +1,6 @@
-"""The recipes' ``--stage table`` rebuilds the committed summaries and tables from the committed records."""
+"""The recipes' ``--stage table`` rebuilds the committed reports from the committed records (``multifinger report``)."""
 
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -15,29 +16,38 @@ import reproduce_paper  # noqa: E402
 
 @pytest.fixture
 def results(tmp_path):
-    """A copy of results/paper-reproduction and results/multiagent-ablation (the stage rewrites summary.json and table.md in place)."""
+    """A copy of results/paper-reproduction and results/multiagent-ablation without their reports."""
     for name in ("paper-reproduction", "multiagent-ablation"):
-        shutil.copytree(ROOT / "results" / name, tmp_path / name)
+        shutil.copytree(ROOT / "results" / name, tmp_path / name, ignore=shutil.ignore_patterns("report"))
     return tmp_path
 
 
-def test_sac_table_from_committed_records(results, capsys):
-    (results / "paper-reproduction" / "summary.json").unlink()
-    (results / "paper-reproduction" / "table.md").unlink()
+def _rows(path: Path) -> dict:
+    return {r["name"]: r for r in json.loads(path.read_text())["rows"]}
+
+
+def test_sac_report_from_committed_records(results, capsys):
     reproduce_paper.main(["--stage", "table", "--results", str(results / "paper-reproduction"), "--runs", str(results / "no-runs")])
-    for name in ("summary.json", "table.md"):
-        assert (results / "paper-reproduction" / name).read_text() == (ROOT / "results" / "paper-reproduction" / name).read_text(), name
+    new = results / "paper-reproduction" / "report"
+    assert (new / "table.json").read_text() == (ROOT / "results" / "paper-reproduction" / "report" / "table.json").read_text()
+    rows = _rows(new / "table.json")
+    assert rows["baseline"]["success"] == 0.33 and rows["baseline"]["ci95"] == [0.276, 0.386]
+    sac = rows["sac_paper"]
+    assert sac["seeds"] == [0, 1, 2] and sac["episodes"] == 1500 and sac["paired_episodes"] == 1500
+    assert "-27.3 [-32.3, -22.5]" in (new / "report.md").read_text()  # SAC − baseline, paired
     assert not (results / "no-runs").exists()  # nothing was read from or written to a runs folder
 
 
-def test_multiagent_table_from_committed_records(results, capsys):
-    (results / "multiagent-ablation" / "summary.json").unlink()
-    (results / "multiagent-ablation" / "table.md").unlink()
+def test_multiagent_report_from_committed_records(results, capsys):
     ablate_multiagent.main(["--stage", "table", "--results", str(results / "multiagent-ablation"),
                             "--sac-results", str(results / "paper-reproduction"), "--runs", str(results / "no-runs")])
-    for name in ("summary.json", "table.md"):
-        assert (results / "multiagent-ablation" / name).read_text() == (ROOT / "results" / "multiagent-ablation" / name).read_text(), name
-    assert "-0.8 [-2.3, +0.7]" in (results / "multiagent-ablation" / "table.md").read_text()  # MASAC shared − SAC
+    new = results / "multiagent-ablation" / "report"
+    assert (new / "table.json").read_text() == (ROOT / "results" / "multiagent-ablation" / "report" / "table.json").read_text()
+    rows = _rows(new / "table.json")
+    assert json.loads((new / "table.json").read_text())["reference"] == "sac_paper"
+    assert rows["masac_shared"]["success"] == pytest.approx(0.049, abs=5e-4)
+    assert "-0.8 [-2.3, +0.7]" in (new / "report.md").read_text()  # MASAC shared − SAC
+    assert not (results / "no-runs").exists()
 
 
 def test_the_recipes_train_from_config_files(tmp_path):

@@ -212,3 +212,77 @@ def test_formatting():
     assert stats.fmt_pct(0.318) == "31.8" and stats.fmt_pct(None) == "—"
     assert stats.fmt_ci((0.264, 0.37205)) == "[26.4, 37.2]" and stats.fmt_ci(None) == "—"
     assert stats.fmt_diff({"mean": -0.008, "ci_lo": -0.023, "ci_hi": 0.007}) == "-0.8 [-2.3, +0.7]"
+
+
+# ------------------------------------------------------------------ shared episodes, best-of, aggregate estimators
+def test_shared_episodes_keep_only_the_same_object_repeat_and_seed():
+    a = [[_rec(0, 0, True), _rec(0, 1, False), _rec(1, 0, True)], [_rec(0, 0, False)]]
+    b = [[_rec(0, 0, True), _rec(1, 0, False, seed=7), _rec(2, 0, True)]]
+    cut_a, cut_b = stats.shared_episodes(a, b)
+    assert [[(r["object_id"], r["repeat"]) for r in rs] for rs in cut_a] == [[(0, 0)], [(0, 0)]]
+    assert [[(r["object_id"], r["repeat"]) for r in rs] for rs in cut_b] == [[(0, 0)]]  # object 1: another seed
+    assert stats.shared_episodes([[_rec(5, 0, True)]], b) == ([], [])
+
+
+def test_best_of_succeeds_where_any_set_does():
+    a = [_rec(0, 0, True), _rec(1, 0, False), _rec(2, 0, False), _rec(3, 0, True)]
+    b = [_rec(0, 0, False), _rec(1, 0, True), _rec(2, 0, False)]  # no object 3: left out
+    out = stats.best_of([a, b])
+    assert [(r["object_id"], r["success"], r["reason"]) for r in out] == [
+        (0, True, "success"), (1, True, "success"), (2, False, "no_variant_succeeded")]
+
+
+def test_run_object_scores_average_each_runs_repeats():
+    t = stats.pool_seeds([_records({0: [1, 0], 1: [1, 1]}), _records({0: [0, 0], 1: [1]})])
+    assert np.allclose(stats.run_object_scores(t), [[0.5, 1.0], [0.0, 1.0]])
+
+
+def test_interquartile_mean_by_hand():
+    # 8 scores sorted: 0 0 .2 .4 .6 .8 1 1 → floor(8/4) = 2 cut from each end → mean(.2, .4, .6, .8) = 0.5
+    s = np.array([[0.0, 0.2, 0.6, 1.0], [0.0, 0.4, 0.8, 1.0]])
+    assert stats.interquartile_mean(s) == pytest.approx(0.5)
+    # 6 scores: floor(6/4) = 1 cut from each end
+    assert stats.interquartile_mean(np.array([[1.0, 1, 1], [0.5, 0.5, 0.5]])) == pytest.approx(0.75)
+    assert stats.interquartile_mean_ci(np.full((2, 5), 0.3)) == pytest.approx((0.3, 0.3))  # constant scores
+    assert math.isnan(stats.interquartile_mean(np.full((1, 3), np.nan)))
+
+
+def test_probability_of_improvement_by_hand():
+    x = np.array([[1.0, 0.5], [0.0, 0.5]])  # two runs
+    y = np.array([[0.5, 0.5]])  # one run
+    # object 0: 1 > .5 (1), 0 < .5 (0) → 0.5; object 1: two ties → 0.5; mean 0.5
+    assert stats.probability_of_improvement(x, y) == pytest.approx(0.5)
+    assert stats.probability_of_improvement(np.ones((1, 3)), np.zeros((2, 3))) == 1.0
+    assert stats.probability_of_improvement(y, y) == 0.5
+    lo, hi = stats.probability_of_improvement_ci(np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]))
+    assert (lo, hi) == (0.5, 1.0)  # per object [1, 0.5]: resampled means 0.5, 0.75, 1 (percentile ends)
+    with pytest.raises(ValueError, match="same objects"):
+        stats.probability_of_improvement(np.ones((1, 2)), np.ones((1, 3)))
+
+
+def test_aggregate_estimators_match_rliable_where_it_imports():
+    try:
+        from rliable import metrics
+    except Exception as exc:  # noqa: BLE001 - rliable 1.2's dependency arch fails to import with pandas 3
+        pytest.skip(f"rliable does not import here ({type(exc).__name__}); the hand-computed cases above stand")
+    rng = np.random.default_rng(3)
+    x, y = rng.integers(0, 6, size=(3, 40)) / 5, rng.integers(0, 6, size=(2, 40)) / 5
+    assert stats.interquartile_mean(x) == pytest.approx(metrics.aggregate_iqm(x))
+    assert stats.probability_of_improvement(x, y) == pytest.approx(metrics.probability_of_improvement(x, y))
+
+
+def test_curve_ci_is_a_t_band_over_seeds():
+    a = {"step": np.array([0.0, 10.0]), "r": np.array([0.0, 10.0])}
+    b = {"step": np.array([0.0, 10.0]), "r": np.array([2.0, 12.0])}
+    m, lo, hi = stats.curve_ci([a, b], "r", 1, np.array([0.0, 10.0]))
+    # n = 2: sd = sqrt(2), t(0.975, 1) = 12.7062047361747 → half width 12.706 · sqrt(2) / sqrt(2) = 12.706
+    assert np.allclose(m, [1, 11]) and np.allclose(hi - m, 12.7062047361747) and np.allclose(m - lo, 12.7062047361747)
+    m1, lo1, hi1 = stats.curve_ci([a], "r", 1, np.array([5.0]))
+    assert np.allclose([m1, lo1, hi1], 5.0)  # one seed: no band
+
+
+def test_read_columns_reads_booleans(tmp_path):
+    p = tmp_path / "train.csv"
+    p.write_text("step,success\n1,True\n2,False\n3,\n")
+    cols = stats.read_columns(p)
+    assert np.allclose(cols["success"][:2], [1.0, 0.0]) and np.isnan(cols["success"][2])

@@ -1,0 +1,290 @@
+"""``multifinger report`` on small hand-made evaluation folders, against hand-computed numbers; the page in a
+headless browser; ``multifinger episode``'s replay against the evaluator's record.
+
+The synthetic results (:func:`make_results`):
+
+* ``paper/eval_baseline`` — the reference: test objects 0, 10, 20 × 2 repetitions, one success per object;
+* ``paper/eval_sac_seed0``, ``paper/eval_sac_seed1`` — two seeds of one SAC recipe (their training runs in
+  ``paper/train_sac_seed*``), on the same episodes: seed 0 always succeeds, seed 1 in repetition 0 only;
+* ``screen/eval_f04`` — another baseline setting on 3 episodes, two of them the reference's, one with
+  another seed (not paired);
+* ``grasp`` — a grasp ceiling of two variants on 4 train objects.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.cli import main
+from agents.evaluation import episode_seed
+
+ROOT = Path(__file__).resolve().parents[1]
+TEST_IDS = (0, 10, 20)
+TRAIN_IDS = (1, 2, 3, 4)
+
+
+def _spec(policy="baseline", split="test", repeats=2, limit=None, kwargs=None, overrides=None) -> dict:
+    return {"policy": policy, "split": split, "repeats": repeats, "limit": limit, "base_seed": 0, "planner": "ggcnn",
+            "policy_kwargs": kwargs or {}, "task_overrides": overrides or {}}
+
+
+def _rec(obj: int, rep: int, ok: bool, reason: str = "not_lifted", seed: int | None = None) -> dict:
+    return {"object_id": obj, "repeat": rep, "seed": episode_seed(0, rep, obj) if seed is None else seed,
+            "success": ok, "reason": "success" if ok else reason, "error": "", "max_lift_m": 0.1 if ok else 0.0,
+            "agent_steps": 0, "num_grasps": 1, "sim_time_s": 10.0}
+
+
+def _evaluation(folder: Path, spec: dict, records: list[dict]) -> None:
+    folder.mkdir(parents=True)
+    (folder / "meta.json").write_text(json.dumps({"spec": spec, "spec_key": "0" * 16}))
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
+def _training(folder: Path, seed: int, checkpoint: str) -> None:
+    folder.mkdir(parents=True)
+    config = {"algo": "sac", "seed": seed, "total_steps": 200, "lr": 0.0003, "added_later": None}
+    (folder / "config.json").write_text(json.dumps(config if seed == 0 else {k: v for k, v in config.items()
+                                                                              if k != "added_later"}))
+    (folder / "summary.json").write_text(json.dumps({"algo": "sac", "seed": seed, "final_checkpoint": checkpoint}))
+    rows = ["step,episode,episode_reward,success,entropy,alpha"]
+    rows += [f"{50 * (i + 1)},{i},{900 + i + seed},{i % 2 == 0},{1.0 - 0.1 * i},{0.1 / (i + 1)}" for i in range(8)]
+    (folder / "train.csv").write_text("\n".join(rows) + "\n")
+
+
+def make_results(root: Path) -> Path:
+    """The synthetic results folder described in the module's docstring."""
+    res = root / "results"
+    base = [_rec(0, 0, True), _rec(0, 1, False), _rec(10, 0, False, "dropped_before_target"), _rec(10, 1, True),
+            _rec(20, 0, True), _rec(20, 1, False)]
+    _evaluation(res / "paper" / "eval_baseline", _spec(), base)
+    for s in (0, 1):
+        ck = f"runs/sac/seed{s}/final.pt"
+        recs = [_rec(o, r, s == 0 or r == 0) for o in TEST_IDS for r in (0, 1)]
+        _evaluation(res / "paper" / f"eval_sac_seed{s}", _spec("sac", kwargs={"checkpoint": ck}), recs)
+        _training(res / "paper" / f"train_sac_seed{s}", s, ck)
+    _evaluation(res / "screen" / "eval_f04", _spec(repeats=1, limit=3, kwargs={"close_command_rad": 0.4}),
+                [_rec(0, 0, False), _rec(10, 0, True), _rec(20, 0, True, seed=12345)])
+    grasp = res / "grasp"
+    for name, oks in (("synergy", [1, 0, 0, 0]), ("wide", [0, 1, 0, 0])):
+        _evaluation(grasp / "variants" / name, _spec("grasp_variant", "train", 1, kwargs={"grasp": 0},
+                                                     overrides={"action_mode": "episode"} if name == "wide" else None),
+                    [_rec(o, 0, bool(k)) for o, k in zip(TRAIN_IDS, oks)])
+    (grasp / "summary.json").write_text("{}")
+    return res
+
+
+@pytest.fixture
+def results(tmp_path) -> Path:
+    return make_results(tmp_path)
+
+
+def _report(results: Path, out: Path, *extra: str) -> dict:
+    code = main(["report", str(results), "--reference", "baseline", "--out", str(out), "--no-media", *extra])
+    assert code == 0
+    return json.loads((out / "table.json").read_text())
+
+
+# ------------------------------------------------------------------ the table against hand-computed numbers
+def test_table_values_by_hand(results, tmp_path, capsys):
+    table = _report(results, tmp_path / "report", "--table", str(tmp_path / "copy" / "table.json"))
+    rows = {r["name"]: r for r in table["rows"]}
+    assert table["reference"] == "paper/baseline"
+    assert list(rows)[0] == "paper/baseline"  # the reference first, then its protocol's rows
+    assert set(rows) == {"paper/baseline", "paper/sac", "screen/f04", "grasp/synergy", "grasp/wide", "grasp/ceiling"}
+
+    ref = rows["paper/baseline"]
+    assert (ref["kind"], ref["policy"], ref["seeds"], ref["episodes"], ref["objects"]) == ("scripted", "baseline", [], 6, 3)
+    assert ref["success"] == 0.5 and ref["ci95"] == [0.5, 0.5]  # every object 1 of 2
+    assert ref["diff_vs_reference"] is None and ref["paired_episodes"] is None
+    assert ref["failure_reasons"] == {"dropped_before_target": 1, "not_lifted": 2, "success": 3}
+
+    sac = rows["paper/sac"]  # the two seeds pooled: their configs differ only in the seed and an unset setting
+    assert (sac["kind"], sac["policy"], sac["seeds"], sac["episodes"], sac["objects"]) == ("learned", "sac", [0, 1], 12, 3)
+    assert sac["config"] == "recipe paper/train_sac_seed*/config.json"
+    assert sac["success"] == 0.75 and sac["ci95"] == [0.75, 0.75]  # every object 3 of 4
+    assert sac["diff_vs_reference"] == {"mean": 0.25, "ci95": [0.25, 0.25]} and sac["paired_episodes"] == 12
+    assert [p["success"] for p in sac["per_seed"]] == [1.0, 0.5]
+    # scores (runs × objects) [[1, 1, 1], [.5, .5, .5]]: 6 values, 1 cut from each end → (.5 + .5 + 1 + 1) / 4
+    assert sac["iqm"] == {"value": 0.75, "ci95": [0.75, 0.75]}
+    # per object: P(1 > .5) = 1 and P(.5 = .5) = one half → 0.75
+    assert sac["probability_of_improvement"] == {"value": 0.75, "ci95": [0.75, 0.75]}
+
+    f04 = rows["screen/f04"]  # 3 episodes; object 20's has another seed than the reference's: not paired
+    assert f04["success"] == pytest.approx(2 / 3, abs=1e-6) and f04["paired_episodes"] == 2
+    # paired per object: object 0: 0 − 1 = −1, object 10: 1 − 0 = +1 → mean 0; two objects resampled:
+    # means −1, 0, +1 with probabilities 1/4, 1/2, 1/4 → the 2.5 % and 97.5 % points are −1 and +1
+    assert f04["diff_vs_reference"] == {"mean": 0.0, "ci95": [-1.0, 1.0]}
+    assert f04["protocol"] == "test, first 3 objects × 1" and f04["config"] == "policy close_command_rad=0.4"
+
+    ceiling = rows["grasp/ceiling"]  # some variant succeeds on objects 1 and 2 of 4
+    assert (ceiling["kind"], ceiling["success"], ceiling["episodes"]) == ("ceiling", 0.5, 4)
+    assert ceiling["diff_vs_reference"] is None and ceiling["paired_episodes"] == 0  # the train split: no shared episodes
+    assert rows["grasp/synergy"]["success"] == 0.25
+
+    assert json.loads((tmp_path / "copy" / "table.json").read_text()) == table
+    out = capsys.readouterr().out
+    assert "paper/sac" in out and "+25.0 [+25.0, +25.0]" in out
+
+
+def test_pages_and_figures(results, tmp_path):
+    out = tmp_path / "report"
+    _report(results, out)
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert figures == ["curves_paper-sac.png", "failures.png", "objects_test.png", "objects_train.png", "success.png"]
+    page = (out / "index.html").read_text()
+    md = (out / "report.md").read_text()
+    for name in figures:
+        assert f'src="figures/{name}"' in page and f"(figures/{name})" in md
+    assert "http://" not in page and "https://" not in page  # nothing fetched at view time
+    assert ("| paper/sac | learned | sac | test × 2 | 2 | 12 | 3 | 75.0 (seeds 75.0 ± 35.4) | [75.0, 75.0] | "
+            "+25.0 [+25.0, +25.0] | 12 | 75.0 [75.0, 75.0] | 0.75 [0.75, 0.75] |") in md
+    assert "| paper/baseline (reference) | scripted | baseline |" in md
+    from PIL import Image
+
+    for name in figures:
+        with Image.open(out / "figures" / name) as im:
+            assert im.size[0] > 200 and im.size[1] > 100
+    # the same inputs give the same files; a picture no longer shown is removed
+    before = {p: p.read_bytes() for p in [out / "table.json", out / "report.md", out / "index.html"]}
+    (out / "figures" / "stale.png").write_bytes(b"old")
+    _report(results, out)
+    assert {p: p.read_bytes() for p in before} == before
+    assert not (out / "figures" / "stale.png").exists()
+
+
+def test_an_evaluation_folder_alone_and_no_reference(results, tmp_path):
+    code = main(["report", str(results / "screen" / "eval_f04"), "--out", str(tmp_path / "r"), "--no-media"])
+    assert code == 0
+    table = json.loads((tmp_path / "r" / "table.json").read_text())
+    assert table["reference"] is None and [r["name"] for r in table["rows"]] == ["f04"]
+    assert table["rows"][0]["diff_vs_reference"] is None
+
+
+def test_a_copied_evaluation_is_counted_once(results, tmp_path):
+    shutil.copytree(results / "paper" / "eval_sac_seed1", results / "copies" / "eval_sac_seed1")
+    table = _report(results, tmp_path / "r")
+    sac = next(r for r in table["rows"] if r["name"] == "paper/sac")
+    assert sac["episodes"] == 12 and sac["seeds"] == [0, 1]
+    notes = (tmp_path / "r" / "report.md").read_text().split("## Notes")[1]
+    assert "eval_sac_seed1: the same episode records as" in notes and "left out" in notes
+
+
+# ------------------------------------------------------------------ the page in a browser
+def _browser() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def check_page(index: Path, screenshot: Path | None = None) -> list[str]:
+    """Problems of the page in headless Chromium: console errors, failed loads, missing images, an empty table."""
+    from playwright.sync_api import sync_playwright
+
+    problems: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=_browser(), args=["--no-sandbox"])
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
+            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            page.on("requestfailed", lambda r: problems.append(f"failed to load {r.url}"))
+            page.goto(index.resolve().as_uri(), wait_until="load")
+            broken = page.evaluate("() => Array.from(document.images)"
+                                   ".filter(i => !i.complete || i.naturalWidth === 0).map(i => i.getAttribute('src'))")
+            problems += [f"image not shown: {src}" for src in broken]
+            cells = page.evaluate("() => Array.from(document.querySelectorAll('#comparison tbody tr'))"
+                                  ".map(r => r.cells.length && r.cells[0].textContent.trim())")
+            if not cells or not all(cells):
+                problems.append(f"the comparison table is empty ({len(cells)} rows)")
+            if page.evaluate("() => document.images.length") == 0:
+                problems.append("the page shows no image")
+            if screenshot is not None:
+                page.screenshot(path=str(screenshot), full_page=True)
+        finally:
+            browser.close()
+    return problems
+
+
+def test_the_page_in_headless_chromium(results, tmp_path):
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        pytest.skip("playwright is not installed (pip install playwright; the browser is Debian's chromium)")
+    if _browser() is None:
+        pytest.skip("no Chromium found on PATH (apt-get install chromium)")
+    out = tmp_path / "report"
+    _report(results, out)
+    shot = Path(os.environ.get("REPORT_SCREENSHOT", tmp_path / "page.png"))
+    assert check_page(out / "index.html", shot) == []
+    assert shot.stat().st_size > 10_000
+    # the check itself sees a missing picture and an empty table
+    (out / "figures" / "failures.png").unlink()
+    page = (out / "index.html").read_text()
+    start = page.index('<table class="comparison"')
+    tbody = page.index("<tbody>", start)
+    (out / "index.html").write_text(page[:tbody] + "<tbody></tbody></table>" + page[page.index("</table>", start) + 8:])
+    problems = check_page(out / "index.html")
+    assert any("failures.png" in p for p in problems) and any("table is empty" in p for p in problems), problems
+
+
+# ------------------------------------------------------------------ episodes
+def test_replay_gives_the_evaluators_record_and_writes_every_format(tmp_path):
+    """A frame-capturing replay changes nothing: its record is bit-equal to the evaluator's for that episode."""
+    from agents import media
+    from agents.evaluation import EvalSpec, episode_runner, run_episode
+
+    spec = EvalSpec(policy="baseline", repeats=1, limit=1)
+    seed = episode_seed(0, 0, 0)
+    task, policy = episode_runner(spec)
+    try:
+        plain = run_episode(task, policy, 0, 0, seed)
+    finally:
+        task.scene.close()
+    plain.pop("duration_s")
+    ep = media.replay(spec, 0, seed, repeat=0, fps=5)
+    assert ep.record == plain
+    assert len(ep.frames) == len(ep.times_s) == len(ep.lifts_m) > 10 and ep.frames[0].shape == (240, 320, 3)
+    assert 0 <= ep.start < len(ep.frames) - 1 and ep.frames[-1].std() > 5  # a picture, not a blank
+    assert media.keyframe_indices(ep, 4)[0] == ep.start and media.keyframe_indices(ep, 4)[-1] == len(ep.frames) - 1
+
+    from PIL import Image
+
+    media.write_episode(ep, tmp_path / "strip.png", "title", keyframes=4)
+    with Image.open(tmp_path / "strip.png") as im:
+        assert im.size[0] > 3 * im.size[1]  # frames side by side
+    media.write_episode(ep, tmp_path / "ep.gif", "title")
+    with Image.open(tmp_path / "ep.gif") as im:
+        assert 2 <= im.n_frames <= len(ep.frames) - ep.start  # (identical frames in a row are merged)
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return
+    media.write_episode(ep, tmp_path / "ep.mp4", "title")
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(tmp_path / "ep.mp4") as reader:
+        assert reader.get_data(0).shape == (240, 320, 3)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_report_with_episode_strips(results, tmp_path):
+    """The reference's success and failure replayed (baseline, two episodes) and shown on the page."""
+    out = tmp_path / "report"
+    code = main(["report", str(results), "--reference", "baseline", "--out", str(out), "--media-for", "baseline"])
+    assert code == 0
+    strips = sorted(p.name for p in (out / "figures").glob("episode_*.png"))
+    assert strips == ["episode_paper-baseline_failure.png", "episode_paper-baseline_success.png"]
+    page = (out / "index.html").read_text()
+    assert all(f'src="figures/{s}"' in page for s in strips)
+    # the hand-made records are not what the physics gives: the page says so where they differ
+    md = (out / "report.md").read_text()
+    assert "## Episodes" in md and "### paper/baseline" in md
+    assert np.all([f"(figures/{s})" in md for s in strips])
