@@ -2,17 +2,19 @@
 
 The recipe is ``configs/episode-rlpd.yaml`` (docs/results/learned-grasp-parameters.md).  Each row below
 trains it with a few ``--set`` changes, one seed, the paper's budget of 400 training episodes, then
-evaluates the policy on a screen — every test object once (repetition 0 of the protocol, so the same
-episodes as the synergy's and the full recipe's first repetition) — and tabulates success and the paired
-difference against the synergy on those episodes:
+evaluates the policy on the protocol's episodes (``--repeats`` repetitions of every test object; the same
+episodes as the synergy's) and tabulates success and the paired difference against the synergy on those
+episodes.  The full recipe's row is the committed evaluation of the recipe's seed 0
+(``results/learned-grasp-parameters/eval_seed0``), restricted to the same repetitions:
 
 1. train every row (finished runs are skipped, interrupted ones resumed), ``--train-jobs`` at a time:
    ``multifinger train --config configs/episode-rlpd.yaml --seed S --set ... --out RUNS/<row>``;
-2. evaluate each run's final policy on the screen
-   (``multifinger evaluate --policy sac --checkpoint RUNS/<row>/final.pt --repeats 1 ...``);
+2. evaluate each run's final policy
+   (``multifinger evaluate --policy sac --checkpoint RUNS/<row>/final.pt --repeats R --out RUNS/<row>/eval``;
+   a folder with fewer repetitions is extended);
 3. print a Markdown table and write ``RUNS/ablation.json``.
 
-    python scripts/ablate_learned.py                                   # every row
+    python scripts/ablate_learned.py                                   # every row, the full protocol
     python scripts/ablate_learned.py --rows no-prior-data paper-observation
     python scripts/ablate_learned.py --stage table                     # tabulate what exists
 """
@@ -32,9 +34,9 @@ from agents.recipes import run_jobs  # noqa: E402
 from multifinger import stats  # noqa: E402
 
 RECIPE = "configs/episode-rlpd.yaml"
+RECIPE_EVAL = ROOT / "results" / "learned-grasp-parameters" / "eval_seed0"  # the recipe's seed 0, full protocol
 # row -> (what is removed, --set changes to the recipe)
 ROWS: dict[str, tuple[str, list[str]]] = {
-    "full-recipe": ("nothing (the recipe)", []),
     "no-prior-data": ("prior data (online data only, same budget)", ["prior_data=null"]),
     "paper-observation": ("the full observation (Eq. 7 only: no wrist height, grasp z or phase)",
                           ["task.observation=paper"]),
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the synergy's protocol evaluation (its repetition 0 is the screen)")
     p.add_argument("--policy-arg", action="append", default=[], metavar="KEY=VALUE",
                    help="keyword of the evaluated sac policy, e.g. candidates=64 (repeatable)")
+    p.add_argument("--repeats", type=int, default=5, help="repetitions of every test object (the protocol's: 5)")
     p.add_argument("--train-jobs", type=int, default=1, help="training processes at a time")
     args = p.parse_args(argv)
     runs = args.runs.resolve()
@@ -86,31 +89,37 @@ def main(argv: list[str] | None = None) -> int:
             extra = [a for s in args.policy_arg for a in ("--policy-arg", s)]
             with open(runs / f"{row}.eval.log", "a") as log:
                 subprocess.run(multifinger("evaluate", "--policy", "sac", "--checkpoint", str(runs / row / "final.pt"),
-                                           *extra, "--repeats", "1", "--out", str(runs / row / "screen")),
+                                           *extra, "--repeats", str(args.repeats), "--out", str(runs / row / "eval")),
                                cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
-    synergy = [r for r in stats.read_records(args.synergy / "episodes.jsonl") if r["repeat"] == 0]
+    def records(folder: Path) -> list[dict]:
+        return [r for r in stats.read_records(folder / "episodes.jsonl") if r["repeat"] < args.repeats]
+
+    synergy = records(args.synergy)
     base = stats.success_table(synergy)
     rows, lines = [], ["| removed | success | 95 % CI | − synergy, points (paired 95 % CI) | training wall s |",
                        "|---|---|---|---|---|"]
     lines.append(stats.md_row(["(the synergy)", stats.fmt_pct(stats.mean_success(synergy)),
                                stats.fmt_ci(stats.table_ci(base)), "", ""]))
-    for row in args.rows:
-        recs = stats.read_records(runs / row / "screen" / "episodes.jsonl")
+    evals = {"full-recipe": RECIPE_EVAL, **{row: runs / row / "eval" for row in args.rows}}
+    removed = {"full-recipe": "nothing (the recipe, seed 0)", **{row: ROWS[row][0] for row in args.rows}}
+    for row, folder in evals.items():
+        recs = records(folder)
         if not recs:
             continue
-        table = stats.success_table(recs)
-        d = dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(table, base)))
-        summary = runs / row / "summary.json"
+        table, keys = stats.success_table(recs), {(r["object_id"], r["repeat"]) for r in recs}
+        same = stats.success_table([r for r in synergy if (r["object_id"], r["repeat"]) in keys])  # the same episodes
+        d = dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(table, same)))
+        summary = (RECIPE_EVAL.parent / "train_seed0" if row == "full-recipe" else runs / row) / "summary.json"
         wall = json.loads(summary.read_text())["wall_s"] if summary.exists() else None
-        rows.append({"row": row, "removed": ROWS[row][0], "settings": ROWS[row][1], "episodes": len(recs),
+        rows.append({"row": row, "removed": removed[row], "settings": ROWS.get(row, ("", []))[1], "episodes": len(recs),
                      "success": stats.mean_success(recs), "ci95": stats.table_ci(table), "diff_vs_synergy": d,
                      "train_wall_s": wall})
-        lines.append(stats.md_row([ROWS[row][0], stats.fmt_pct(rows[-1]["success"]), stats.fmt_ci(rows[-1]["ci95"]),
+        lines.append(stats.md_row([removed[row], stats.fmt_pct(rows[-1]["success"]), stats.fmt_ci(rows[-1]["ci95"]),
                                    stats.fmt_diff(d), "" if wall is None else f"{wall:,.0f}"]))
     print("\n".join(lines))
     runs.mkdir(parents=True, exist_ok=True)
-    (runs / "ablation.json").write_text(json.dumps({"recipe": RECIPE, "seed": args.seed, "policy_args": args.policy_arg,
-                                                    "rows": rows}, indent=1))
+    (runs / "ablation.json").write_text(json.dumps({"recipe": RECIPE, "seed": args.seed, "repeats": args.repeats,
+                                                    "policy_args": args.policy_arg, "rows": rows}, indent=1))
     return 0
 
 
