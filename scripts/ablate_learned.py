@@ -7,9 +7,9 @@ episodes as the synergy's) and tabulates success and the paired difference again
 episodes.  The full recipe's row is the committed evaluation of the recipe's seed 0
 (``results/learned-grasp-parameters/eval_seed0``), restricted to the same repetitions:
 
-1. train every row (finished runs are skipped, interrupted ones resumed), ``--train-jobs`` at a time:
+1. train the rows ``--train-jobs`` at a time (finished runs are skipped, interrupted ones resumed):
    ``multifinger train --config configs/episode-rlpd.yaml --seed S --set ... --out RUNS/<row>``;
-2. evaluate each run's final policy
+2. after each batch, evaluate its runs' final policies
    (``multifinger evaluate --policy sac --checkpoint RUNS/<row>/final.pt --repeats R --out RUNS/<row>/eval``;
    a folder with fewer repetitions is extended);
 3. print a Markdown table and write ``RUNS/ablation.json``.
@@ -75,22 +75,25 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     runs = args.runs.resolve()
     if args.stage == "all":
-        jobs = []
-        for row in args.rows:
-            out = runs / row
-            if (out / "final.pt").exists():
-                continue
-            sets = [a for s in ROWS[row][1] for a in ("--set", s)]
-            resume = ["--resume"] if (out / "checkpoint.pt").exists() else []
-            jobs.append((row, multifinger("train", "--config", RECIPE, "--seed", str(args.seed), *sets, "--out",
-                                          str(out), "--no-progress", *resume), runs / f"{row}.train.log"))
-        run_jobs(jobs, args.train_jobs, ROOT)
-        for row in args.rows:
-            extra = [a for s in args.policy_arg for a in ("--policy-arg", s)]
-            with open(runs / f"{row}.eval.log", "a") as log:
-                subprocess.run(multifinger("evaluate", "--policy", "sac", "--checkpoint", str(runs / row / "final.pt"),
-                                           *extra, "--repeats", str(args.repeats), "--out", str(runs / row / "eval")),
-                               cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
+        for k in range(0, len(args.rows), args.train_jobs):  # a batch of rows trains in parallel, then is evaluated
+            batch = args.rows[k:k + args.train_jobs]
+            jobs = []
+            for row in batch:
+                out = runs / row
+                if (out / "final.pt").exists():
+                    continue
+                sets = [a for s in ROWS[row][1] for a in ("--set", s)]
+                resume = ["--resume"] if (out / "checkpoint.pt").exists() else []
+                jobs.append((row, multifinger("train", "--config", RECIPE, "--seed", str(args.seed), *sets, "--out",
+                                              str(out), "--no-progress", *resume), runs / f"{row}.train.log"))
+            run_jobs(jobs, args.train_jobs, ROOT)
+            for row in batch:
+                extra = [a for s in args.policy_arg for a in ("--policy-arg", s)]
+                with open(runs / f"{row}.eval.log", "a") as log:
+                    subprocess.run(multifinger("evaluate", "--policy", "sac", "--checkpoint",
+                                               str(runs / row / "final.pt"), *extra, "--repeats", str(args.repeats),
+                                               "--out", str(runs / row / "eval")),
+                                   cwd=ROOT, check=True, stdout=log, stderr=subprocess.STDOUT)
     def records(folder: Path) -> list[dict]:
         return [r for r in stats.read_records(folder / "episodes.jsonl") if r["repeat"] < args.repeats]
 
