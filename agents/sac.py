@@ -191,6 +191,8 @@ class SAC(Algorithm):
 
     def load_state_dict(self, data: dict, path: Path) -> None:
         """Load the loss module (the acting actor shares its parameters)."""
+        if "target_entropy_buffer" in data["loss"]:  # TorchRL registers it on the loss's first use
+            _ = self.loss_module.target_entropy
         load_state_checked(self.loss_module, data["loss"], "loss module (actor, critics, targets, log α)", path)
 
 

@@ -86,6 +86,22 @@ class _Diverge:
         return self.reset(task, *args, **kw)
 
 
+@pytest.mark.parametrize("num_critics", [2, 3])
+def test_a_resumed_run_ends_where_a_straight_run_ends(num_critics, tmp_path):
+    """Twin Q and a REDQ ensemble: 50 steps, resumed to 100, equal a straight 100-step run bit for bit."""
+    from agents.sac import SACConfig, train
+
+    cfg = SACConfig(total_steps=50, learning_starts=10, batch_size=16, num_critics=num_critics, checkpoint_every=50,
+                    task=TaskConfig(planner="geometric"), progress=False)
+    train(cfg, tmp_path / "resumed", object_ids=IDS)
+    train(dataclasses.replace(cfg, total_steps=100), tmp_path / "resumed", resume=True, object_ids=IDS)
+    train(dataclasses.replace(cfg, total_steps=100), tmp_path / "straight", object_ids=IDS)
+    a, b = (load_checkpoint(tmp_path / d / FINAL_NAME) for d in ("straight", "resumed"))
+    assert a["loss"].keys() == b["loss"].keys()
+    for k in a["loss"]:
+        assert torch.equal(a["loss"][k], b["loss"][k]), k
+
+
 @pytest.mark.parametrize("algo", ["sac", "isac"])
 def test_a_diverged_episode_is_logged_and_not_learned_from(algo, tmp_path, monkeypatch):
     from multifinger.task import PickPlaceTask
