@@ -39,15 +39,27 @@ def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, p
 
 
 def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,
-                grid: tuple[GraspVariant, ...] = DEFAULT_GRID, progress: bool = True) -> dict:
-    """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files."""
+                grid: tuple[GraspVariant, ...] = DEFAULT_GRID, progress: bool = True,
+                variants: list[str] | None = None) -> dict:
+    """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files.
+
+    ``variants``: evaluate only these (e.g. to extend a few variants to more repetitions); the summary files are
+    then written only if every variant of the grid has the same episodes, and the return value maps each
+    evaluated variant to its evaluation summary.
+    """
     names = [v.name for v in grid]
     if len(set(names)) != len(names) or SYNERGY not in names:
         raise ValueError(f"a grid needs unique variant names including {SYNERGY!r}, got {names}")
+    unknown = sorted(set(variants or ()) - set(names))
+    if unknown:
+        raise ValueError(f"unknown variant(s) {unknown}; the grid's variants are {names}")
     out = Path(out_dir)
-    for v in grid:
-        evaluate(variant_spec(v, split, repeats, limit), out / "variants" / v.name, workers=workers, progress=progress)
-    return summarise_ceiling(out, grid)
+    done = {v.name: evaluate(variant_spec(v, split, repeats, limit), out / "variants" / v.name, workers=workers,
+                             progress=progress)
+            for v in grid if variants is None or v.name in variants}
+    if variants is None:
+        return summarise_ceiling(out, grid)
+    return {"variants": done}
 
 
 def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFAULT_GRID) -> dict:

@@ -82,3 +82,12 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
                 for line in path.read_text().splitlines()]
 
     assert strip(tmp_path / "c" / "variants" / "synergy" / "episodes.jsonl") == strip(tmp_path / "b" / "episodes.jsonl")
+
+    # extending one variant to a second repetition runs only that variant, and leaves the summary as it was
+    before = (tmp_path / "c" / "summary.json").read_text()
+    ext = run_ceiling(tmp_path / "c", split="test", repeats=2, limit=2, grid=grid, progress=False, variants=["F0.4_2s"])
+    assert list(ext["variants"]) == ["F0.4_2s"] and ext["variants"]["F0.4_2s"]["episodes"] == 4
+    assert len((tmp_path / "c" / "variants" / "synergy" / "episodes.jsonl").read_text().splitlines()) == 2
+    assert (tmp_path / "c" / "summary.json").read_text() == before
+    with pytest.raises(ValueError, match=r"unknown variant\(s\) \['nope'\]"):
+        run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False, variants=["nope"])
