@@ -198,11 +198,30 @@ def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progr
         lock.close()
 
 
+def code_commit() -> str | None:
+    """The git commit of the code that runs (``+changes`` when tracked files differ from it); ``None`` outside a
+    git checkout (an installed package)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True, text=True,
+                              timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+changes" if dirty else "")
+
+
 def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) -> dict:
     from multifinger.objects import load_split
 
     meta_path = out / "meta.json"
-    meta = {"spec": dataclasses.asdict(spec), "spec_key": spec.key(), "episodes_key": spec.episodes_key()}
+    meta = {"spec": dataclasses.asdict(spec), "spec_key": spec.key(), "episodes_key": spec.episodes_key(),
+            "code_commit": code_commit()}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         if _episodes_key(old.get("spec", {})) != spec.episodes_key():

@@ -60,6 +60,7 @@ class Evaluation:
     records: list[dict]
     label: str  # where it is, relative to the searched PATH, seed and role words left out
     where: str  # its path relative to the searched PATH's parent
+    commit: str | None = None  # the code's git commit when it was (last) run; older evaluations did not record it
 
 
 @dataclass
@@ -159,7 +160,8 @@ def discover(paths) -> tuple[list[Evaluation], list[TrainRun], list[CeilingRun]]
                 meta = _read_json(d / "meta.json")
                 if not isinstance(meta.get("spec"), dict) or "policy" not in meta["spec"]:
                     raise ValueError(f"{d / 'meta.json'} has no evaluation spec (expected the 'spec' an evaluation writes)")
-                evals.append(Evaluation(d, meta["spec"], stats.read_records(d / "episodes.jsonl"), label, where))
+                evals.append(Evaluation(d, meta["spec"], stats.read_records(d / "episodes.jsonl"), label, where,
+                                        meta.get("code_commit")))
             if {"config.json", "train.csv"} <= names:
                 summary = _read_json(d / "summary.json") if "summary.json" in names else {}
                 trains.append(TrainRun(d, _read_json(d / "config.json"), summary, label, where))
@@ -358,7 +360,8 @@ def row_entry(row: Row, ref: Row | None) -> dict:
            "iqm": {"value": _r(stats.interquartile_mean(scores)), "ci95": _r(list(stats.interquartile_mean_ci(scores)))},
            "probability_of_improvement": None,
            "objects_solved": int(sum(any(r["success"] for r in rs) for rs in stats.by_object(recs).values())),
-           "failure_reasons": stats.failure_counts(recs)}
+           "failure_reasons": stats.failure_counts(recs),
+           "commits": sorted({e.commit for e in row.evals if e is not None and e.commit})}
     if row.kind == "learned":
         per = []
         for s, rs in zip(row.seeds, row.runs):
@@ -666,7 +669,7 @@ def _prob(p) -> str:
 
 TABLE_HEADER = ["row", "kind", "policy", "protocol", "seeds", "episodes", "objects", "success %", "95 % CI",
                 "− reference, points (paired 95 % CI)", "paired episodes", "IQM % [95 % CI]",
-                "P(better than reference) [95 % CI]", "config"]
+                "P(better than reference) [95 % CI]", "config", "commit"]
 
 
 def table_cells(e: dict, ref_name: str | None) -> list[str]:
@@ -678,7 +681,8 @@ def table_cells(e: dict, ref_name: str | None) -> list[str]:
     iqm = f"{_pct(e['iqm']['value'])} {_ci(e['iqm']['ci95'])}"
     paired = "—" if e["paired_episodes"] is None else str(e["paired_episodes"])
     return [name, e["kind"], e["policy"], e["protocol"], seeds, str(e["episodes"]), str(e["objects"]), succ, _ci(e["ci95"]),
-            _diff(e["diff_vs_reference"]), paired, iqm, _prob(e["probability_of_improvement"]), e["config"]]
+            _diff(e["diff_vs_reference"]), paired, iqm, _prob(e["probability_of_improvement"]), e["config"],
+            ", ".join(e["commits"]) or "—"]
 
 
 def markdown_table(header: list[str], body: list[list[str]]) -> str:

@@ -69,3 +69,16 @@ def test_candidates_need_critics_and_a_valid_count():
         SACPolicy(PRETRAINED_ACTOR, candidates=-1)
     with pytest.raises(ValueError, match="deterministic=True"):
         SACPolicy(PRETRAINED_ACTOR, deterministic=False, candidates=4)
+
+
+def test_an_evaluation_records_the_code_commit(tmp_path):
+    import subprocess
+
+    from agents.evaluation import code_commit
+
+    head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    assert code_commit().split("+")[0] == head.stdout.strip()
+    evaluate(EvalSpec(policy="random", repeats=1, limit=1, planner="geometric"), tmp_path / "e", progress=False)
+    assert json.loads((tmp_path / "e" / "meta.json").read_text())["code_commit"] == code_commit()

@@ -40,9 +40,10 @@ def _rec(obj: int, rep: int, ok: bool, reason: str = "not_lifted", seed: int | N
             "agent_steps": 0, "num_grasps": 1, "sim_time_s": 10.0}
 
 
-def _evaluation(folder: Path, spec: dict, records: list[dict]) -> None:
+def _evaluation(folder: Path, spec: dict, records: list[dict], commit: str | None = None) -> None:
     folder.mkdir(parents=True)
-    (folder / "meta.json").write_text(json.dumps({"spec": spec, "spec_key": "0" * 16}))
+    meta = {"spec": spec, "spec_key": "0" * 16, **({"code_commit": commit} if commit else {})}
+    (folder / "meta.json").write_text(json.dumps(meta))
     (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
 
 
@@ -66,7 +67,8 @@ def make_results(root: Path) -> Path:
     for s in (0, 1):
         ck = f"runs/sac/seed{s}/final.pt"
         recs = [_rec(o, r, s == 0 or r == 0) for o in TEST_IDS for r in (0, 1)]
-        _evaluation(res / "paper" / f"eval_sac_seed{s}", _spec("sac", kwargs={"checkpoint": ck}), recs)
+        _evaluation(res / "paper" / f"eval_sac_seed{s}", _spec("sac", kwargs={"checkpoint": ck}), recs,
+                    commit=f"abc{s}")
         _training(res / "paper" / f"train_sac_seed{s}", s, ck)
     _evaluation(res / "screen" / "eval_f04", _spec(repeats=1, limit=3, kwargs={"close_command_rad": 0.4}),
                 [_rec(0, 0, False), _rec(10, 0, True), _rec(20, 0, True, seed=12345)])
@@ -110,6 +112,7 @@ def test_table_values_by_hand(results, tmp_path, capsys):
     assert sac["success"] == 0.75 and sac["ci95"] == [0.75, 0.75]  # every object 3 of 4
     assert sac["diff_vs_reference"] == {"mean": 0.25, "ci95": [0.25, 0.25]} and sac["paired_episodes"] == 12
     assert [p["success"] for p in sac["per_seed"]] == [1.0, 0.5]
+    assert sac["commits"] == ["abc0", "abc1"] and ref["commits"] == []  # the code each seed was evaluated with
     # scores (runs × objects) [[1, 1, 1], [.5, .5, .5]]: 6 values, 1 cut from each end → (.5 + .5 + 1 + 1) / 4
     assert sac["iqm"] == {"value": 0.75, "ci95": [0.75, 0.75]}
     # per object: P(1 > .5) = 1 and P(.5 = .5) = one half → 0.75
