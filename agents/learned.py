@@ -95,12 +95,12 @@ def sac_policy(checkpoint: str | Path | None = None, deterministic: bool = True,
     return SACPolicy(checkpoint, deterministic=deterministic, candidates=candidates)
 
 
-PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-seed0.pt"  # model card beside it
+PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-centred-seed0.pt"  # model card beside it
 
 
 def pretrained_policy(deterministic: bool = True) -> Policy:
-    """``pretrained``: the actor shipped in the package (``agents/pretrained/``, recipe configs/episode-rlpd.yaml,
-    seed 0; its model card says what it was trained on and what it scored)."""
+    """``pretrained``: the actor shipped in the package (``agents/pretrained/``; recipe
+    configs/episode-rlpd-centred.yaml, seed 0; its model card says what it was trained on and what it scored)."""
     return SACPolicy(PRETRAINED_ACTOR, deterministic=deterministic)
 
 
