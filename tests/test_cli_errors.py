@@ -60,6 +60,7 @@ def assert_one_line_error(code: int, err: str, *fragments: str) -> None:
     (["train", "--config", "/nonexistent.yaml", "--out", "OUT"], ["--config", "/nonexistent.yaml", "paper-sac"]),
     (["quickstart", "--out", "OUT", "--limit", "0"], ["--limit", "'0'", "positive integer"]),
     (["bench", "episode", "--episodes", "0"], ["--episodes", "'0'", "positive integer"]),
+    (["ceiling", "--out", "OUT", "--variants", "nope"], ["unknown variant(s) ['nope']", "F0.4_2s"]),
     (["bench", "scene", "--episodes", "3"], ["--episodes 3", "only 'bench episode'"]),
     (["vision", "show", "--out", "OUT", "--object", "99999"], ["--object", "99999", "no split"]),
     (["vision", "train", "--out", "OUT", "--epochs", "0"], ["--epochs", "'0'", "positive integer"]),
