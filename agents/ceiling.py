@@ -24,7 +24,7 @@ import numpy as np
 from agents.evaluation import EvalSpec, evaluate
 from agents.variants import DEFAULT_GRID, SYNERGY, GraspVariant
 from multifinger.atomic import atomic_write_json, atomic_write_text
-from multifinger.stats import bootstrap_ci, fmt_ci, fmt_pct, paired_diff_ci, read_records, success_table
+from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records, success_table
 
 
 def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn") -> EvalSpec:
@@ -44,8 +44,7 @@ def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limi
     """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files.
 
     ``variants``: evaluate only these (e.g. to extend a few variants to more repetitions); the summary files are
-    then written only if every variant of the grid has the same episodes, and the return value maps each
-    evaluated variant to its evaluation summary.
+    then left as they are, and the return value is ``{"variants": {name: that variant's evaluation summary}}``.
     """
     names = [v.name for v in grid]
     if len(set(names)) != len(names) or SYNERGY not in names:
@@ -77,10 +76,9 @@ def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFA
     rows = {}
     for v in grid:
         t = tables[v.name]
-        d = None if v.name == SYNERGY else paired_diff_ci(t, syn)
         rows[v.name] = {"describe": v.describe(), "mean_success": float(t.success.mean()),
                         "ci95": list(bootstrap_ci(t.success)),
-                        "minus_synergy": None if d is None else {"mean": d[0], "ci_lo": d[1], "ci_hi": d[2]}}
+                        "minus_synergy": None if v.name == SYNERGY else paired_diff(t, syn)}
     best = max((v.name for v in grid), key=lambda n: rows[n]["mean_success"])
     some = stack.max(axis=0)  # objects × repeats: did any variant succeed in this episode?
     ceiling = {"mean_success": float(some.mean()), "ci95": list(bootstrap_ci(some))}
@@ -113,9 +111,8 @@ def _markdown(s: dict, grid) -> str:
              "", "| variant | settings | success % | 95 % CI | − synergy (paired 95 % CI) |", "|---|---|---|---|---|"]
     for v in grid:
         r = s["variants"][v.name]
-        d = r["minus_synergy"]
-        diff = "—" if d is None else f"{100 * d['mean']:+.1f} [{100 * d['ci_lo']:+.1f}, {100 * d['ci_hi']:+.1f}]"
-        lines.append(f"| {v.name} | {r['describe']} | {fmt_pct(r['mean_success'])} | {fmt_ci(r['ci95'])} | {diff} |")
+        lines.append(f"| {v.name} | {r['describe']} | {fmt_pct(r['mean_success'])} | {fmt_ci(r['ci95'])} | "
+                     f"{fmt_diff(r['minus_synergy'])} |")
     c = s["ceiling"]
     lines += ["", f"- synergy: {fmt_pct(s['synergy']['mean_success'])} % {fmt_ci(s['synergy']['ci95'])}",
               f"- best fixed variant: {s['best_fixed']['name']}, {fmt_pct(s['best_fixed']['mean_success'])} % "

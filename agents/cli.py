@@ -72,7 +72,7 @@ def _print_summary(summary: dict) -> None:
 def _quickstart(args: argparse.Namespace) -> None:
     from agents.evaluation import EvalSpec, evaluate
     from multifinger.config import config_diff
-    from multifinger.stats import fmt_diff, paired_diff_ci, read_records, success_table
+    from multifinger.stats import fmt_diff, paired_diff, read_records, success_table
 
     print(f"quickstart: the paper's baseline synergy and the shipped learned policy on the first {args.limit} test "
           "objects, one repetition, the same episodes")
@@ -86,7 +86,7 @@ def _quickstart(args: argparse.Namespace) -> None:
         _print_summary(evaluate(spec, out, workers=1))
         tables[policy] = success_table(read_records(out / "episodes.jsonl"))
     print("pretrained − baseline, points (paired 95 % CI over objects):",
-          fmt_diff(dict(zip(("mean", "ci_lo", "ci_hi"), paired_diff_ci(tables["pretrained"], tables["baseline"])))))
+          fmt_diff(paired_diff(tables["pretrained"], tables["baseline"])))
     print(f"episode records: {args.out}/<policy>/episodes.jsonl   summaries: {args.out}/<policy>/summary.json")
 
 

@@ -35,7 +35,7 @@ class SACPolicy(ActionPolicy):
     name = "sac"
 
     def __init__(self, checkpoint: str | Path, deterministic: bool = True, candidates: int = 0) -> None:
-        from agents.sac import load_actor, load_critics
+        from agents.sac import critics_of, load_actor
 
         torch.set_num_threads(1)
         if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < 0:
@@ -44,7 +44,7 @@ class SACPolicy(ActionPolicy):
             raise ValueError("candidates > 0 chooses among the actor's mean and samples; it takes deterministic=True")
         self.checkpoint = str(checkpoint)
         self.net, data = load_actor(checkpoint)
-        self.critics = load_critics(checkpoint)[0] if candidates else None
+        self.critics = critics_of(data, checkpoint) if candidates else None
         self.meta = data["meta"]
         self.config = data.get("config", {})
         self.deterministic = deterministic

@@ -651,17 +651,9 @@ def episode_media(row: Row, slug: str, figures: Path, written: list) -> list[dic
 
 
 # ------------------------------------------------------------------ pages
-def _pct(x) -> str:
-    return "—" if x is None else f"{100 * x:.1f}"
-
-
-def _ci(c) -> str:
-    return "—" if not c else f"[{100 * c[0]:.1f}, {100 * c[1]:.1f}]"
-
-
 def _diff(d) -> str:
-    return "—" if not d else f"{100 * d['mean']:+.1f} [{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
-
+    """A table.json difference ``{"mean", "ci95"}`` as :func:`multifinger.stats.fmt_diff` prints one."""
+    return stats.fmt_diff(d and {"mean": d["mean"], "ci_lo": d["ci95"][0], "ci_hi": d["ci95"][1]})
 
 def _prob(p) -> str:
     return "—" if not p else f"{p['value']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}]"
@@ -675,12 +667,13 @@ TABLE_HEADER = ["row", "kind", "policy", "protocol", "seeds", "episodes", "objec
 def table_cells(e: dict, ref_name: str | None) -> list[str]:
     name = e["name"] + (" (reference)" if e["name"] == ref_name else "")
     seeds = str(len(e["seeds"])) if e["seeds"] else "—"
-    succ = _pct(e["success"])
+    succ = stats.fmt_pct(e["success"])
     if e.get("seed_mean_sd"):
-        succ += f" (seeds {_pct(e['seed_mean_sd'][0])} ± {_pct(e['seed_mean_sd'][1])})"
-    iqm = f"{_pct(e['iqm']['value'])} {_ci(e['iqm']['ci95'])}"
+        succ += f" (seeds {stats.fmt_pct(e['seed_mean_sd'][0])} ± {stats.fmt_pct(e['seed_mean_sd'][1])})"
+    iqm = f"{stats.fmt_pct(e['iqm']['value'])} {stats.fmt_ci(e['iqm']['ci95'])}"
     paired = "—" if e["paired_episodes"] is None else str(e["paired_episodes"])
-    return [name, e["kind"], e["policy"], e["protocol"], seeds, str(e["episodes"]), str(e["objects"]), succ, _ci(e["ci95"]),
+    return [name, e["kind"], e["policy"], e["protocol"], seeds, str(e["episodes"]), str(e["objects"]), succ,
+            stats.fmt_ci(e["ci95"]),
             _diff(e["diff_vs_reference"]), paired, iqm, _prob(e["probability_of_improvement"]), e["config"],
             ", ".join(e["commits"]) or "—"]
 
@@ -927,7 +920,8 @@ def _report(args: argparse.Namespace) -> None:
                          media=not args.no_media, media_for=args.media_for, window=args.window)
     ref = table["reference"]
     for e in table["rows"]:
-        print(f"{e['name']:<48} {e['protocol']:<28} success {_pct(e['success']):>5} % {_ci(e['ci95']):<14}"
+        print(f"{e['name']:<48} {e['protocol']:<28} success {stats.fmt_pct(e['success']):>5} % "
+              f"{stats.fmt_ci(e['ci95']):<14}"
               + (f"  − {ref}: {_diff(e['diff_vs_reference'])}" if e["diff_vs_reference"] else ""))
 
 

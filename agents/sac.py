@@ -28,8 +28,8 @@ from agents.common import (LOSS_COLUMNS, QNet, TrainConfig, actor_body, config_f
                            load_checkpoint, load_state_checked, sac_loss, tanh_normal_actor)
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
 
-__all__ = ["SACConfig", "SAC", "make_env", "train", "load_actor", "load_critics", "config_from_args", "main_from_args",
-           "init_actor_output", "run_finished", "CHECKPOINT_NAME", "FINAL_NAME"]
+__all__ = ["SACConfig", "SAC", "make_env", "train", "load_actor", "load_critics", "critics_of", "config_from_args",
+           "main_from_args", "init_actor_output", "run_finished", "CHECKPOINT_NAME", "FINAL_NAME"]
 
 CHECKPOINT_KIND = "sac"
 
@@ -219,9 +219,14 @@ def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:
 def load_critics(path: str | Path) -> tuple[list[torch.nn.Module], dict]:
     """The Q networks of a SAC checkpoint's critic ensemble (twin Q or ``num_critics``), in eval mode, and the
     checkpoint; a checkpoint stripped to its actor raises :class:`~agents.common.CheckpointError`."""
+    data = load_checkpoint(path, kind=CHECKPOINT_KIND)
+    return critics_of(data, path), data
+
+
+def critics_of(data: dict, path: str | Path) -> list[torch.nn.Module]:
+    """The critic ensemble of an already loaded SAC checkpoint ``data`` (read from ``path``), in eval mode."""
     from agents.common import CheckpointError
 
-    data = load_checkpoint(path, kind=CHECKPOINT_KIND)
     prefix = "qvalue_network_params.module."
     stacked = {k[len(prefix):]: v for k, v in data.get("loss", {}).items() if k.startswith(prefix)}
     if not stacked:
@@ -234,7 +239,7 @@ def load_critics(path: str | Path) -> tuple[list[torch.nn.Module], dict]:
         q = QNet(m["obs_dim"], m["act_dim"], tuple(m["hidden"]), m["layer_norm"], m.get("kt_scale", 1.0))
         load_state_checked(q, {k: v[i] for k, v in stacked.items()}, f"critic {i}", path)
         nets.append(q.eval())
-    return nets, data
+    return nets
 
 
 def config_from_args(args) -> SACConfig:

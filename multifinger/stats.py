@@ -223,6 +223,11 @@ def paired_diff_ci(a: SuccessTable, b: SuccessTable, n_boot: int = N_BOOT, seed:
     return float(d.mean()), lo, hi
 
 
+def paired_diff(a: SuccessTable, b: SuccessTable) -> dict:
+    """:func:`paired_diff_ci` as ``{"mean", "ci_lo", "ci_hi"}`` (what :func:`fmt_diff` prints and summaries store)."""
+    return dict(zip(("mean", "ci_lo", "ci_hi"), paired_diff_ci(a, b)))
+
+
 def wilson_ci(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval for ``k`` successes in ``n`` trials (NaN for no trials)."""
     if n == 0:

@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         table, keys = stats.success_table(recs), {(r["object_id"], r["repeat"]) for r in recs}
         same = stats.success_table([r for r in synergy if (r["object_id"], r["repeat"]) in keys])  # the same episodes
-        d = dict(zip(("mean", "ci_lo", "ci_hi"), stats.paired_diff_ci(table, same)))
+        d = stats.paired_diff(table, same)
         summary = (RECIPE_EVAL.parent / "train_seed0" if row == "full-recipe" else runs / row) / "summary.json"
         wall = json.loads(summary.read_text())["wall_s"] if summary.exists() else None
         rows.append({"row": row, "removed": removed[row], "settings": ROWS.get(row, ("", []))[1], "episodes": len(recs),
