@@ -14,7 +14,7 @@ gradient_steps: 20
 batch_size: 256
 hidden: [256, 256]
 num_critics: 10
-prior_data: runs/ceiling-train
+prior_data: results/grasp-ceiling/train-split
 checkpoint_every: 50
 task:
   action_mode: episode
