@@ -191,6 +191,12 @@ class TrainConfig:
     tau: float = 0.005  # SB2 SAC default soft target update coefficient
     target_update_interval: int = 1  # SB2 SAC default: soft update after every gradient step
     alpha_init: float = 0.1  # paper Sec. IV-B: entropy coefficient learned, initial value 0.1 (SB2 'auto_0.1')
+    num_critics: int = 2  # SB2/TorchRL SAC: twin Q; more = an ensemble whose TD target is the minimum over a random
+    #                       pair (REDQ, Chen et al. 2021; used by RLPD, Ball et al. 2023), the actor following their mean
+    prior_data: str | None = None  # ours: a prior dataset folder or episode records (agents/prior.py); then
+    #                                ``prior_ratio`` of every batch is drawn from it and the rest from the online buffer
+    #                                (RLPD's symmetric sampling)
+    prior_ratio: float = 0.5  # RLPD (Ball et al. 2023): half of each batch from the prior data
     target_entropy: float | None = None  # SB2 default 'auto' = −dim(A) (None here means auto; per agent in MASAC)
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of task.max_steps)
     save_buffer: bool = True  # ours: store the replay buffer's filled part in checkpoints (exact resume)
@@ -207,6 +213,10 @@ class TrainConfig:
         if self.checkpoint_every <= 0 or self.checkpoint_every % self.task.max_steps:
             raise ValueError(f"checkpoint_every ({self.checkpoint_every}) must be a positive multiple of task.max_steps "
                              f"({self.task.max_steps}) so that checkpoints fall on episode ends")
+        if self.num_critics < 2:
+            raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
+        if not 0.0 < self.prior_ratio < 1.0:
+            raise ValueError(f"prior_ratio must lie in (0, 1), got {self.prior_ratio}")
         if self.task.success_bonus and self.train_mode == "train":
             raise ValueError(f"task.success_bonus={self.task.success_bonus} needs train_mode 'place' or 'test' (only "
                              "those episodes run the scripted place that decides success)")

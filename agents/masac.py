@@ -6,7 +6,10 @@ evaluator's policy.  Collection, updates, logging, checkpoints and exact resume 
 :func:`agents.trainer.train`'s, shared with single-agent SAC.  The env is the PettingZoo
 ``SoftGraspParallelEnv`` behind TorchRL's ``PettingZooWrapper`` with two groups, ``wrist`` (1 agent,
 action 2-D) and ``finger`` (4 agents, action 1-D each), and ``return_state=True`` so that every
-step also carries the whole S of Eq. 7 under ``"state"``.  Every agent receives the team reward.
+step also carries the whole observation vector (S of Eq. 7 by default) under ``"state"``.  Every agent
+receives the team reward, or (``rewards="decomposed"``) each finger its own share of Eq. 9.  The episodes are
+any of the task's (``task``: Eq. 8's per-step actions or the per-episode map, the ``paper`` or ``full``
+observation), as for single-agent SAC.
 
 Two algorithms, one SAC per group (TorchRL's ``SACLoss`` with the group's keys):
 
@@ -19,6 +22,11 @@ Two algorithms, one SAC per group (TorchRL's ``SACLoss`` with the group's keys):
 ``share_fingers`` gives the four fingers one actor and one critic (TorchRL ``MultiAgentMLP`` with
 ``share_params=True``) or one each (``share_params=False``); the wrist is a group of one either way.
 Shared fingers get no agent id: a finger is told apart only by its own κ, τ observations.
+
+The ingredients of the single-agent recipes are the same config keys here: ``prior_data`` gives the recorded
+per-episode transitions, split into each agent's observation, action and reward (:func:`team_prior`), half of
+every batch (``prior_ratio``).  The critics stay twins: TorchRL's REDQ loss cannot feed MASAC's central critics
+(it passes them only the actor's inputs and the group's own action) nor shape a group of one agent.
 
 Entropy: one learned α per group (two in all), each from 0.1, with the target entropy −dim(A_i)
 *per agent* (wrist −2, each finger −1: −6 summed over the team, SB2's "auto" for the 6-D action).
@@ -41,7 +49,9 @@ from agents.common import (LOSS_COLUMNS, CheckpointError, GaussianHead, ObsScale
                            sac_loss, tanh_normal_actor)
 from agents.policy import ActionPolicy
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
-from envs.soft_grasp_v0 import AGENTS, FINGERS, WRIST, SoftGraspParallelEnv, agent_indices
+from agents.prior import prior_transitions
+from envs.soft_grasp_v0 import (AGENTS, FINGERS, REWARDS, WRIST, SoftGraspParallelEnv, agent_indices,
+                                decomposed_finger_rewards)
 from multifinger.task import ObservationLayout
 
 __all__ = ["MASACConfig", "MultiAgentSAC", "ALGOS", "GROUPS", "observation_slots", "make_env", "train",
@@ -62,17 +72,32 @@ class MASACConfig(TrainConfig):
     algo: str = "masac"  # ours: "masac" (critics on S + joint action) or "isac" (own observation + own action)
     share_fingers: bool = True  # ours: one actor/critic for the four fingers (True) or one per finger
     full_observation: bool = False  # ours: every agent observes the whole S (soft_grasp_v0 option)
+    rewards: str = "team"  # ours: "team" = every agent gets Eq. 9 (the paper's reward, summed over fingers);
+    #                        "decomposed" = each finger its own distance term plus the shared lift and success terms
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.task.observe_phase:  # observation_slots() and the evaluator's policy know no phase slot
-            raise ValueError("task.observe_phase=True is supported by single-agent SAC only, not by masac/isac")
+        if self.rewards not in REWARDS:
+            raise ValueError(f"rewards must be one of {list(REWARDS)}, got {self.rewards!r}")
+        if self.num_critics != 2:  # TorchRL's REDQLoss feeds its critics the actor's inputs and the group's own
+            #                          action only, and mis-shapes a group of one agent (the wrist)
+            raise ValueError(f"num_critics={self.num_critics}: the multi-agent SACs use twin critics (num_critics=2); "
+                             "REDQ's ensemble is available to single-agent SAC only")
+        if self.rewards == "decomposed" and self.task.reward.w1 == 0:
+            raise ValueError("rewards='decomposed' splits Eq. 9's distance term among the fingers, but task.reward.w1 "
+                             "is 0: there is nothing to split (use rewards='team')")
 
 
 # ====================================================================== 2. observation slots
-def observation_slots(n_segments: int = 10, full_observation: bool = False) -> dict[str, np.ndarray]:
-    """Index into S of each agent's observation (:func:`envs.soft_grasp_v0.agent_indices`) without a scene."""
-    return agent_indices(ObservationLayout(n_segments), full_observation)
+def observation_slots(layout: ObservationLayout, full_observation: bool = False) -> dict[str, np.ndarray]:
+    """Index into the observation vector of each agent's observation (:func:`envs.soft_grasp_v0.agent_indices`)
+    without a scene."""
+    return agent_indices(layout, full_observation)
+
+
+def _layout(meta: dict) -> ObservationLayout:
+    """The observation layout a checkpoint's networks read (S of Eq. 7 for checkpoints that name none)."""
+    return ObservationLayout(meta["n_segments"], meta.get("observation", "paper"), meta.get("observe_phase", False))
 
 
 # ====================================================================== 3. environment
@@ -101,7 +126,7 @@ def make_env(cfg: MASACConfig, seed: int, object_ids=None):
 
     task = cfg.task_config()
     raw = SoftGraspParallelEnv(split=cfg.split, object_ids=object_ids, mode=cfg.train_mode, task_config=task,
-                               full_observation=cfg.full_observation)
+                               full_observation=cfg.full_observation, rewards=cfg.rewards)
     with warnings.catch_warnings():  # "tested with PettingZoo 1.24.3": ours is 1.27, the API we use is unchanged
         warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
         wrapped = PettingZooWrapper(_strip_infos(raw), return_state=True, group_map=GROUPS, device="cpu")
@@ -122,11 +147,12 @@ def multi_agent_mlp(in_dim: int, out_dim: int, n_agents: int, share: bool, hidde
                          norm_kwargs=[{"normalized_shape": h} for h in hidden] if layer_norm else None)
 
 
-def _obs_scale(slots: np.ndarray, n_segments: int, kt_scale: float) -> list[nn.Module]:
-    """[ObsScale] multiplying the κ/τ slots among ``slots`` (indices into S) by ``kt_scale``; [] when it is 1."""
+def _obs_scale(slots: np.ndarray, layout: ObservationLayout, kt_scale: float) -> list[nn.Module]:
+    """[ObsScale] multiplying the κ/τ slots among ``slots`` (indices into the observation vector) by ``kt_scale``;
+    [] when it is 1."""
     if kt_scale == 1.0:
         return []
-    full = np.asarray(kt_scale_vector(ObservationLayout(n_segments).dim, kt_scale, n_segments))
+    full = np.asarray(kt_scale_vector(layout.dim, kt_scale, layout.n_segments))
     return [ObsScale(full[slots].tolist())]
 
 
@@ -174,29 +200,30 @@ def _dims(env) -> dict[str, dict]:
                 "act_dim": act[g, "action"].shape[-1]} for g, agents in GROUPS.items()}
 
 
-def make_actor_critic(cfg: MASACConfig, env, n_segments: int):
-    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (SACLoss twins it)."""
+def make_actor_critic(cfg: MASACConfig, env, layout: ObservationLayout):
+    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (the loss copies it
+    into twin critics or an ensemble)."""
     from tensordict.nn import TensorDictModule
 
     dims = _dims(env)
-    slots = observation_slots(n_segments, cfg.full_observation)
+    slots = observation_slots(layout, cfg.full_observation)
     state_dim = env.full_observation_spec["state"].shape[-1]
     joint_act = sum(d["n"] * d["act_dim"] for d in dims.values())
     actors, bodies, qvalues = {}, {}, {}
     for g, d in dims.items():
         share = cfg.share_fingers and g == "finger"
         body = actor_net(d["obs_dim"], d["act_dim"], d["n"], share, cfg.hidden, cfg.layer_norm,
-                         _obs_scale(slots[d["agents"][0]], n_segments, cfg.kt_scale))
+                         _obs_scale(slots[d["agents"][0]], layout, cfg.kt_scale))
         actors[g] = tanh_normal_actor(body, (g, "observation"), (g, "action"), env.full_action_spec[g, "action"],
                                       loc_key=(g, "loc"), scale_key=(g, "scale"))
         bodies[g] = body
         if cfg.algo == "masac":
             q = CentralQ(state_dim, joint_act, d["n"], share, cfg.hidden, cfg.layer_norm,
-                         _obs_scale(np.arange(state_dim), n_segments, cfg.kt_scale))
+                         _obs_scale(np.arange(state_dim), layout, cfg.kt_scale))
             in_keys = ["state"] + [(h, "action") for h in dims]
         else:
             q = LocalQ(d["obs_dim"], d["act_dim"], d["n"], share, cfg.hidden, cfg.layer_norm,
-                       _obs_scale(slots[d["agents"][0]], n_segments, cfg.kt_scale))
+                       _obs_scale(slots[d["agents"][0]], layout, cfg.kt_scale))
             in_keys = [(g, "observation"), (g, "action")]
         qvalues[g] = TensorDictModule(q, in_keys=in_keys, out_keys=[(g, "state_action_value")])
     return actors, bodies, qvalues
@@ -204,12 +231,13 @@ def make_actor_critic(cfg: MASACConfig, env, n_segments: int):
 
 # ====================================================================== 5. losses, target updates, optimisers
 def make_losses(cfg: MASACConfig, actors: dict, qvalues: dict, env):
-    """Per group: ``SACLoss`` on the group's keys (twin Q, its own learned α), TD(0), ``SoftUpdate``, 3 Adams."""
+    """Per group: ``SACLoss`` (twin Q) or REDQ's ensemble (``num_critics``) on the group's keys, its own learned α,
+    TD(0), ``SoftUpdate``, 3 Adams."""
     losses, updaters, optim = {}, {}, {}
     for g in GROUPS:
         # per-agent keys; "auto" target entropy then is −dim(A_i) per agent (the group dim is a batch dim)
         losses[g], updaters[g], group_optim = sac_loss(
-            cfg, actors[g], qvalues[g], env.full_action_spec, action=(g, "action"),
+            cfg, actors[g], qvalues[g], env.full_action_spec, num_critics=cfg.num_critics, action=(g, "action"),
             state_action_value=(g, "state_action_value"), reward=(g, "reward"), done=(g, "done"),
             terminated=(g, "terminated"), priority=(g, "td_error"))
         optim.update({f"{g}/{k}": o for k, o in group_optim.items()})
@@ -223,6 +251,35 @@ def _keep_keys(algo: str) -> list:
         keys += [(g, "observation"), (g, "action"), ("next", g, "observation"), ("next", g, "reward"),
                  ("next", g, "done"), ("next", g, "terminated"), ("next", g, "truncated")]
     return keys
+
+
+def team_prior(td, slots: dict[str, np.ndarray], algo: str, rewards: str):
+    """Single-agent prior transitions (:func:`agents.prior.prior_transitions`) as the team's: each agent's slice of
+    the observation, the joint action split into the wrist's values and one command per finger, each agent's
+    reward (``rewards``: the team's, or :func:`envs.soft_grasp_v0.decomposed_finger_rewards`) and done flags —
+    the entries of :func:`_keep_keys`."""
+    from tensordict import TensorDict
+
+    n = td.batch_size[0]
+    s, s_next, a, r = td["observation"], td["next", "observation"], td["action"], td["next", "reward"]
+    wrist_dim = a.shape[-1] - len(FINGERS)
+    actions = {"wrist": a[:, None, :wrist_dim], "finger": a[:, wrist_dim:, None]}
+    if rewards == "decomposed":
+        finger_r = torch.tensor([decomposed_finger_rewards(float(ri), ti.tolist())
+                                 for ri, ti in zip(r[:, 0], td["next", "tip_proximity"])], dtype=torch.float32)
+    else:
+        finger_r = r.expand(n, len(FINGERS))
+    group_rewards = {"wrist": r, "finger": finger_r}
+    now, nxt = {}, {}
+    for g, agents in GROUPS.items():
+        k = len(agents)
+        now[g] = {"observation": torch.stack([s[:, slots[x]] for x in agents], 1), "action": actions[g].clone()}
+        nxt[g] = {"observation": torch.stack([s_next[:, slots[x]] for x in agents], 1),
+                  "reward": group_rewards[g].reshape(n, k, 1).clone(),
+                  **{f: td["next", f][:, None, :].expand(n, k, 1).clone() for f in ("done", "terminated", "truncated")}}
+    if algo == "masac":
+        now["state"], nxt["state"] = s.clone(), s_next.clone()
+    return TensorDict({**now, "next": nxt}, batch_size=[n])
 
 
 # ====================================================================== 6. the algorithm
@@ -239,15 +296,20 @@ class MultiAgentSAC(Algorithm):
         self.cfg = cfg
         self.name = cfg.algo
         self.env, self.raw_env = make_env(cfg, cfg.seed, object_ids)
-        n_seg = self.raw_env.n_seg
+        layout = self.raw_env.driver.task.layout
         self.dims = _dims(self.env)
-        self.actors, self.bodies, qvalues = make_actor_critic(cfg, self.env, n_seg)
+        self.actors, self.bodies, qvalues = make_actor_critic(cfg, self.env, layout)
         self.losses, updaters, self.optimisers = make_losses(cfg, self.actors, qvalues, self.env)
         self.target_updaters = list(updaters.values())
         self.transition_keys = _keep_keys(cfg.algo)
         self.reward_keys = [("next", g, "reward") for g in GROUPS]
+        self.prior_ratio = cfg.prior_ratio
+        self.prior = None if cfg.prior_data is None else team_prior(
+            prior_transitions(cfg.prior_data, cfg.task_config()), observation_slots(layout, cfg.full_observation),
+            cfg.algo, cfg.rewards)
         self.meta = {"algo": cfg.algo, "share_fingers": cfg.share_fingers, "full_observation": cfg.full_observation,
-                     "n_segments": n_seg, "hidden": list(cfg.hidden), "layer_norm": cfg.layer_norm,
+                     "n_segments": layout.n_segments, "observation": layout.kind, "observe_phase": layout.phase,
+                     "hidden": list(cfg.hidden), "layer_norm": cfg.layer_norm,
                      "kt_scale": cfg.kt_scale, "groups": {g: d["agents"] for g, d in self.dims.items()},
                      "obs_dim": {g: d["obs_dim"] for g, d in self.dims.items()},
                      "act_dim": {g: d["act_dim"] for g, d in self.dims.items()}}
@@ -284,6 +346,8 @@ class MultiAgentSAC(Algorithm):
     def load_state_dict(self, data: dict, path: Path) -> None:
         """Load every group's loss module (the acting actors share their parameters)."""
         for g, loss in self.losses.items():
+            if "target_entropy_buffer" in data["losses"][g]:  # TorchRL registers it on the loss's first use
+                _ = loss.target_entropy
             load_state_checked(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", path)
 
 
@@ -297,12 +361,13 @@ def load_actors(path: str | Path) -> tuple[dict[str, nn.Module], dict]:
     """Every group's actor body (obs [n, d] → (loc, scale)) of a MASAC/ISAC checkpoint, and the checkpoint."""
     data = load_checkpoint(path, kind=CHECKPOINT_KIND)
     m = data["meta"]
-    slots = observation_slots(m["n_segments"], m["full_observation"])
+    layout = _layout(m)
+    slots = observation_slots(layout, m["full_observation"])
     bodies = {}
     for g, agents in m["groups"].items():
         share = m["share_fingers"] and g == "finger"
         body = actor_net(m["obs_dim"][g], m["act_dim"][g], len(agents), share, tuple(m["hidden"]), m["layer_norm"],
-                         _obs_scale(slots[agents[0]], m["n_segments"], m["kt_scale"]))
+                         _obs_scale(slots[agents[0]], layout, m["kt_scale"]))
         load_state_checked(body, data["actors"][g], f"{g} actor", path)
         bodies[g] = body.eval()
     return bodies, data
@@ -333,12 +398,12 @@ class MultiAgentPolicy(ActionPolicy):
             raise CheckpointError(f"checkpoint {checkpoint} holds a {self.meta['algo']!r} policy, not {algo!r}")
         self.name = self.meta["algo"]
         self.groups = self.meta["groups"]
-        self.slots = observation_slots(self.meta["n_segments"], self.meta["full_observation"])
+        self.slots = observation_slots(_layout(self.meta), self.meta["full_observation"])
         self.deterministic = deterministic
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """[wrist (2), finger_0..3] = tanh(μ_i(o_i)) per agent, or tanh-squashed samples drawn from ``rng``."""
+        """[wrist (2, or 3 with the per-episode map), finger_0..3] = tanh(μ_i(o_i)) per agent, or tanh-squashed samples drawn from ``rng``."""
         s = np.asarray(obs, np.float32)
         per_agent: dict[str, np.ndarray] = {}
         for g, agents in self.groups.items():

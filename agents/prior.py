@@ -5,7 +5,8 @@ An evaluation in the per-episode action mode (``TaskConfig(action_mode="episode"
 decision (in the ``full`` observation layout), the action, and the state that Eq. 9 is computed from
 (:meth:`multifinger.task.PickPlaceTask.run_protocol`).  :func:`build_prior` turns such records into a
 TorchRL-ready ``TensorDict`` — ``observation``, ``action`` and ``next`` (``observation``, ``reward``,
-``done``, ``terminated``, ``truncated``) — with the reward a *given* training recipe would have paid:
+``tip_proximity`` (each finger's distance term of Eq. 9, for decomposed team rewards), ``done``, ``terminated``,
+``truncated``) — with the reward a *given* training recipe would have paid:
 Eq. 9 with that recipe's ``RewardConfig`` plus its ``success_bonus`` on success, the observation cut
 to that recipe's layout, and the action re-expressed in that recipe's per-episode action map (the same grasp
 parameters; episodes whose grasp the recipe's map cannot express are left out and counted).  The dataset is saved as a memory-mapped TensorDict folder (:func:`save_prior`)
@@ -47,7 +48,8 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
                          f"not {task.action_mode!r}")
     train_ids = {e.object_id for e in load_split("train")}
     target, target_map = ObservationLayout.of(task), make_action_map(task)
-    obs, act, rew, meta = [], [], [], {"files": [], "episodes": 0, "successes": 0, "outside_action_range": 0}
+    obs, act, rew, tips = [], [], [], []
+    meta = {"files": [], "episodes": 0, "successes": 0, "outside_action_range": 0}
     slots: dict[str, tuple[list[int], list[str]]] = {}  # recorded layout -> (its slots of the recipe's layout, its names)
     for path in record_files:
         recs = read_records(path)
@@ -79,8 +81,9 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
             obs.append(o[slots[tr["layout"]][0]])
             act.append(a)
             eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
-                               float(tr["lift_height_m"]), task.reward).total
-            rew.append(eq9 + success_reward(task, bool(r["success"])))
+                               float(tr["lift_height_m"]), task.reward)
+            rew.append(eq9.total + success_reward(task, bool(r["success"])))
+            tips.append(eq9.tip_proximity)
             meta["successes"] += int(r["success"])
     n = len(obs)
     meta["episodes"] = n
@@ -90,8 +93,23 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
     ones = torch.ones(n, 1, dtype=torch.bool)
     td = TensorDict({"observation": o, "action": torch.as_tensor(np.asarray(act), dtype=torch.float32),
                      "next": {"observation": o.clone(), "reward": torch.as_tensor(rew, dtype=torch.float32)[:, None],
+                              "tip_proximity": torch.as_tensor(np.asarray(tips), dtype=torch.float32),
                               "done": ones, "terminated": ones.clone(), "truncated": ~ones}}, batch_size=[n])
     return td, meta
+
+
+def prior_transitions(prior_data: str | Path, task: TaskConfig):
+    """The prior transitions of a recipe's ``prior_data`` for its episodes ``task``: a dataset folder
+    (:func:`save_prior`) or a folder of per-episode evaluations (e.g. a ``multifinger ceiling --split train``
+    run), every ``episodes.jsonl`` below which is turned into transitions with ``task``'s reward
+    (:func:`build_prior`)."""
+    root = Path(prior_data)
+    if (root / PRIOR_META).exists():
+        return load_prior(root)
+    files = sorted(root.rglob("episodes.jsonl"))
+    if not files:
+        raise FileNotFoundError(f"prior_data {root} holds neither a prior dataset nor episode records")
+    return build_prior(files, task)[0]
 
 
 def _recorded_map(record_file: Path, task: TaskConfig):

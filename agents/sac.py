@@ -46,11 +46,6 @@ class SACConfig(TrainConfig):
     actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
     #                              first update on); 0 = SB2's behaviour. With residual actions the actor then starts
     #                              following a critic that has seen the synergy's neighbourhood, not a random one
-    num_critics: int = 2  # SB2/TorchRL SAC: twin Q; more = an ensemble whose TD target is the minimum over a random
-    #                       pair (REDQ, Chen et al. 2021; used by RLPD, Ball et al. 2023), the actor following their mean
-    prior_data: str | None = None  # ours: a prior dataset folder (agents/prior.py); then ``prior_ratio`` of every batch
-    #                                is drawn from it and the rest from the online buffer (RLPD's symmetric sampling)
-    prior_ratio: float = 0.5  # RLPD (Ball et al. 2023): half of each batch from the prior data
     noise_correlation: float = 0.0  # ours: 0 = SAC's independent sample each step; ρ in (0, 1) = the policy's
     #                                 Gaussian noise follows an AR(1) process within an episode, ε_t = ρ ε_{t-1} +
     #                                 √(1-ρ²) ξ_t (unit variance, like Ornstein-Uhlenbeck noise), so that exploring
@@ -58,10 +53,6 @@ class SACConfig(TrainConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.num_critics < 2:
-            raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
-        if not 0.0 < self.prior_ratio < 1.0:
-            raise ValueError(f"prior_ratio must lie in (0, 1), got {self.prior_ratio}")
         if not 0.0 <= self.noise_correlation < 1.0:
             raise ValueError(f"noise_correlation must lie in [0, 1), got {self.noise_correlation}")
 
@@ -109,22 +100,11 @@ def make_actor_critic(cfg: SACConfig, env):
 
 
 def load_prior_for(cfg: SACConfig, env):
-    """The prior transitions of ``cfg.prior_data``, checked against the env's observation and action sizes.
+    """The prior transitions of ``cfg.prior_data`` (:func:`agents.prior.prior_transitions`), checked against the
+    env's observation and action sizes."""
+    from agents.prior import prior_transitions
 
-    ``prior_data`` is a dataset folder (:func:`agents.prior.save_prior`) or a folder of per-episode evaluations
-    (e.g. a ``multifinger ceiling --split train`` run): then every ``episodes.jsonl`` below it is turned into
-    transitions with this run's own reward settings (:func:`agents.prior.build_prior`).
-    """
-    from agents.prior import PRIOR_META, build_prior, load_prior
-
-    root = Path(cfg.prior_data)
-    if (root / PRIOR_META).exists():
-        td = load_prior(root)
-    else:
-        files = sorted(root.rglob("episodes.jsonl"))
-        if not files:
-            raise FileNotFoundError(f"prior_data {root} holds neither a prior dataset nor episode records")
-        td, _ = build_prior(files, cfg.task_config())
+    td = prior_transitions(cfg.prior_data, cfg.task_config())
     for key, spec in (("observation", env.observation_spec["observation"]), ("action", env.action_spec)):
         if td[key].shape[-1] != spec.shape[-1]:
             raise ValueError(f"prior data {cfg.prior_data} has {key}s of size {td[key].shape[-1]}, this run's env "

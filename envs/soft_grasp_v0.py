@@ -3,8 +3,11 @@
 Agents (``possible_agents``): ``wrist`` and ``finger_0`` … ``finger_3``.  The joint action is the
 single-agent action split after its first values: with Eq. 8 (default) the wrist acts Box[-1, 1]^2
 (h, φ); with the per-episode map the wrist chooses Box[-1, 1]^3 (yaw, reach, closing time); each
-finger acts Box[-1, 1]^1, its own command, with the same maps as the single-agent env.  Every agent
-receives the team reward of Eq. 9.
+finger acts Box[-1, 1]^1, its own command, with the same maps as the single-agent env.
+
+Rewards (``rewards``): ``"team"`` (default) gives every agent the team reward, Eq. 9 (plus the success
+bonus, if any); ``"decomposed"`` gives finger i its own distance term of Eq. 9, w1·exp(−w2·d_ci), plus the
+shared lift term and success bonus, and the wrist — which moves every tip — the team reward.
 
 Observations (default, ``full_observation=False``): every agent sees the shared block — wrist
 (x, y, φ), the top-5 grasps (20 slots) and the layout's extras, if any — and each finger also sees its
@@ -36,6 +39,7 @@ from multifinger.task import ObservationLayout, TaskConfig
 WRIST = "wrist"
 FINGERS = tuple(f"finger_{i}" for i in range(NUM_FINGERS))
 AGENTS = (WRIST,) + FINGERS
+REWARDS = ("team", "decomposed")
 
 
 def agent_indices(layout: ObservationLayout, full_observation: bool = False) -> dict[str, np.ndarray]:
@@ -56,9 +60,12 @@ class SoftGraspParallelEnv(ParallelEnv):
 
     def __init__(self, split: str = "train", object_ids: Sequence[int] | None = None, mode: str = "train",
                  task_config: TaskConfig | None = None, full_observation: bool = False,
-                 render_mode: str | None = None, planner=None) -> None:
+                 render_mode: str | None = None, planner=None, rewards: str = "team") -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected one of {self.metadata['render_modes']}")
+        if rewards not in REWARDS:
+            raise ValueError(f"unknown rewards {rewards!r}; expected one of {list(REWARDS)}")
+        self.rewards = rewards
         self.render_mode = render_mode
         self.driver = EpisodeDriver(split, object_ids, mode, task_config, planner)
         self.full_observation = bool(full_observation)
@@ -142,6 +149,8 @@ class SoftGraspParallelEnv(ParallelEnv):
         self._state = s
         obs = self._split_obs(s)
         rewards = {a: float(r) for a in self.agents}
+        if self.rewards == "decomposed":
+            rewards.update(zip(FINGERS, decomposed_finger_rewards(r, info.get("tip_proximity"))))
         terms = {a: bool(terminated) for a in self.agents}
         truncs = {a: bool(truncated) for a in self.agents}
         infos = {a: dict(info) for a in self.agents}
@@ -162,6 +171,15 @@ class SoftGraspParallelEnv(ParallelEnv):
     def close(self) -> None:
         """Release the PyBullet client."""
         self.driver.close()
+
+
+def decomposed_finger_rewards(team_reward: float, tip_proximity) -> list[float]:
+    """Each finger's share of a team reward: its own distance term of Eq. 9 in place of the sum over all tips
+    (``tip_proximity``: the per-tip terms; ``None`` after a divergence, whose reward 0 every finger then gets)."""
+    if tip_proximity is None:
+        return [float(team_reward)] * NUM_FINGERS
+    shared = float(team_reward) - float(sum(tip_proximity))  # the lift term and the success bonus
+    return [shared + float(p) for p in tip_proximity]
 
 
 def parallel_env(**kwargs) -> SoftGraspParallelEnv:

@@ -69,6 +69,7 @@ class RewardTerms:
 
     proximity: float  # sum_i w1 * exp(-w2 * d_ci)
     lift: float  # delta_h * w3 * ((dh - h_t) / (h_f - h_t))^2
+    tip_proximity: tuple[float, ...] = ()  # w1 * exp(-w2 * d_ci) of each tip i (they sum to ``proximity``)
 
     @property
     def total(self) -> float:
@@ -112,13 +113,14 @@ def reward_terms(
         raise ValueError(f"config must be a RewardConfig, got {type(config).__name__}")
     tips, centre, dh = _check_inputs(tip_positions_m, object_centre_m, lift_height_m)
     distances = np.linalg.norm(tips - centre, axis=1)
-    proximity = float(np.sum(config.w1 * np.exp(-config.w2 * distances)))
+    per_tip = config.w1 * np.exp(-config.w2 * distances)
+    proximity = float(np.sum(per_tip))
 
     h_t, h_f = float(config.threshold_height_m), float(config.final_height_m)
     if config.clip_lift:
         dh = min(dh, h_f)
     lift = config.w3 * ((dh - h_t) / (h_f - h_t)) ** 2 if dh >= h_t else 0.0
-    return RewardTerms(proximity=proximity, lift=float(lift))
+    return RewardTerms(proximity=proximity, lift=float(lift), tip_proximity=tuple(float(v) for v in per_tip))
 
 
 def paper_reward(

@@ -281,9 +281,11 @@ class PickPlaceTask:
             self.transition.update(tip_positions_m=self.scene.tip_positions().tolist(),
                                    object_centre_m=self.scene.object_state().centre_m.tolist(),
                                    lift_height_m=self.scene.lift_height_m())
-        r = self.reward()
+        terms = self.reward_terms()
         truncated = self.t >= self.steps_per_episode
-        return self.observation(), r, False, truncated, self.info()
+        info = self.info()
+        info["tip_proximity"] = list(terms.tip_proximity)  # each finger's distance term of Eq. 9 (decomposed rewards)
+        return self.observation(), float(terms.total), False, truncated, info
 
     def should_freeze(self) -> bool:
         """The paper's test-time freeze rule: object 5 cm up, or the step budget spent."""
@@ -318,9 +320,12 @@ class PickPlaceTask:
 
     def reward(self) -> float:
         """Eq. 9 at the current state."""
-        terms = reward_terms(self.scene.tip_positions(), self.scene.object_state().centre_m,
-                             self.scene.lift_height_m(), self.config.reward)
-        return float(terms.total)
+        return float(self.reward_terms().total)
+
+    def reward_terms(self):
+        """Eq. 9's terms at the current state (:class:`multifinger.reward.RewardTerms`, each tip's share included)."""
+        return reward_terms(self.scene.tip_positions(), self.scene.object_state().centre_m,
+                            self.scene.lift_height_m(), self.config.reward)
 
     def info(self) -> dict:
         """Per-step diagnostics."""

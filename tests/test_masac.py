@@ -17,7 +17,8 @@ from agents.masac import (CHECKPOINT_NAME, FINAL_NAME, GROUPS, MASACConfig, load
                           observation_slots, train)
 from envs import soft_grasp_v0
 from envs.soft_grasp_v0 import AGENTS
-from multifinger.task import TaskConfig
+from multifinger.reward import RewardConfig
+from multifinger.task import ObservationLayout, TaskConfig
 
 IDS = [0, 10, 20]
 # short episodes and batches so that updates start early (the defaults are the paper's / SB2's)
@@ -42,14 +43,18 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
-def test_observation_slots_match_the_env():
-    """The scene-free slots give exactly the PettingZoo env's per-agent observations, both layouts."""
+@pytest.mark.parametrize("observation", ["paper", "full"])
+def test_observation_slots_match_the_env(observation):
+    """The scene-free slots give exactly the PettingZoo env's per-agent observations, both agent views, both
+    observation layouts."""
+    task = TaskConfig(planner="geometric", observation=observation)
+    layout = ObservationLayout.of(task)
     for full in (False, True):
-        env = soft_grasp_v0.parallel_env(task_config=TaskConfig(planner="geometric"), object_ids=IDS,
-                                         full_observation=full)
+        env = soft_grasp_v0.parallel_env(task_config=task, object_ids=IDS, full_observation=full)
         obs, _ = env.reset(seed=3)
-        slots = observation_slots(env.n_seg, full)
+        slots = observation_slots(layout, full)
         s = env.state()
+        assert len(s) == layout.dim
         for a in AGENTS:
             assert np.array_equal(s[slots[a]], obs[a]), (full, a)
         env.close()
@@ -187,11 +192,11 @@ def test_cli_settings_reach_the_config():
     assert config_from_args(args).share_fingers is False
 
 
-@pytest.mark.parametrize("field,value", [("num_critics", 4), ("prior_data", "runs/prior"), ("actor_init_log_std", -1.5),
-                                         ("actor_warmup_steps", 100)])
+@pytest.mark.parametrize("field,value", [("actor_init_log_std", -1.5), ("actor_warmup_steps", 100),
+                                         ("noise_correlation", 0.5)])
 def test_single_agent_settings_are_refused(field, value):
-    """MASAC/ISAC have no critic ensemble, prior data, actor output init or actor warm-up: asking for one is an
-    error, not a no-op."""
+    """MASAC/ISAC have no actor output init, actor warm-up or correlated noise: asking for one is an error, not a
+    no-op."""
     from agents.cli import build_parser
     from agents.common import config_from_dict
     from agents.masac import config_from_args, main_from_args
@@ -206,15 +211,118 @@ def test_single_agent_settings_are_refused(field, value):
             main_from_args(args)
 
 
-def test_observe_phase_is_refused():
-    from agents.cli import build_parser
-    from agents.masac import config_from_args
+def test_decomposed_rewards_need_a_distance_term():
+    with pytest.raises(ValueError, match="rewards"):
+        MASACConfig(rewards="own")
+    with pytest.raises(ValueError, match="w1"):
+        MASACConfig(rewards="decomposed", task=TaskConfig(reward=RewardConfig(w1=0.0)))
 
-    with pytest.raises(ValueError, match="observe_phase"):
-        MASACConfig(task=TaskConfig(observe_phase=True))
-    args = build_parser().parse_args(["train", "--algo", "isac", "--set", "task.observe_phase=true", "--out", "x"])
-    with pytest.raises(ValueError, match="observe_phase"):
-        config_from_args(args)
+
+def _flat_prior(n=3):
+    """Hand-made single-agent prior transitions of the per-episode map (7-D actions) and the full layout."""
+    from tensordict import TensorDict
+
+    dim = ObservationLayout(10, "full").dim
+    obs = torch.arange(n * dim, dtype=torch.float32).reshape(n, dim)
+    act = torch.tensor([[0.1, 0.2, 0.3, -0.4, -0.5, 0.6, 0.7]] * n) * torch.arange(1, n + 1)[:, None]
+    ones = torch.ones(n, 1, dtype=torch.bool)
+    tips = torch.tensor([[1.0, 2.0, 3.0, 4.0]] * n)
+    reward = torch.tensor([[10.0 + 1.0 * i] for i in range(n)])  # 10 of distance terms (1+2+3+4) plus 0, 1, 2
+    return TensorDict({"observation": obs, "action": act,
+                       "next": {"observation": obs + 0.5, "reward": reward, "tip_proximity": tips, "done": ones,
+                                "terminated": ones.clone(), "truncated": ~ones}}, batch_size=[n])
+
+
+@pytest.mark.parametrize("algo", ["masac", "isac"])
+def test_team_prior_splits_observations_actions_and_rewards(algo):
+    from agents.masac import _keep_keys, team_prior
+
+    flat = _flat_prior()
+    slots = observation_slots(ObservationLayout(10, "full"), False)
+    team = team_prior(flat, slots, algo, "team")
+    dec = team_prior(flat, slots, algo, "decomposed")
+    assert set(team.keys(True, True)) == set(_keep_keys(algo))
+    assert torch.equal(team["wrist", "action"][:, 0], flat["action"][:, :3])
+    for i in range(4):
+        assert torch.equal(team["finger", "action"][:, i, 0], flat["action"][:, 3 + i])
+        assert torch.equal(team["finger", "observation"][:, i], flat["observation"][:, slots[f"finger_{i}"]])
+        assert torch.equal(team["next", "finger", "observation"][:, i],
+                           flat["next", "observation"][:, slots[f"finger_{i}"]])
+    assert torch.equal(team["wrist", "observation"][:, 0], flat["observation"][:, slots["wrist"]])
+    # team: everyone gets R; decomposed: finger i gets R - (1+2+3+4) + tip_i, the wrist R
+    assert team["next", "finger", "reward"][:, :, 0].tolist() == [[10.0] * 4, [11.0] * 4, [12.0] * 4]
+    assert dec["next", "finger", "reward"][:, :, 0].tolist() == [[1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 4.0, 5.0],
+                                                                [3.0, 4.0, 5.0, 6.0]]
+    assert dec["next", "wrist", "reward"][:, 0, 0].tolist() == [10.0, 11.0, 12.0]
+    assert bool(dec["next", "finger", "terminated"].all()) and not bool(dec["next", "wrist", "truncated"].any())
+    if algo == "masac":
+        assert torch.equal(team["state"], flat["observation"]) and torch.equal(team["next", "state"],
+                                                                              flat["next", "observation"])
+
+
+def test_decomposed_rewards_in_the_env_are_each_fingers_distance_term():
+    """The same episode under team and decomposed rewards: the wrist gets the team reward, finger i the team reward
+    with the sum of Eq. 9's distance terms replaced by its own, computed here from the tips and the object."""
+    task = TaskConfig(planner="geometric", max_steps=3)
+    envs = {r: soft_grasp_v0.parallel_env(task_config=task, object_ids=IDS, rewards=r)
+            for r in ("team", "decomposed")}
+    for e in envs.values():
+        e.reset(seed=5)
+    actions = {"wrist": np.array([-0.5, 0.2]), **{f"finger_{i}": np.array([0.3 * i - 0.4]) for i in range(4)}}
+    for _ in range(3):
+        out = {r: e.step(actions) for r, e in envs.items()}
+        scene = envs["decomposed"].driver.task.scene
+        d = np.linalg.norm(scene.tip_positions() - scene.object_state().centre_m, axis=1)
+        own = 5.0 * np.exp(-1.0 * d)  # w1 = 5, w2 = 1 per metre
+        team_r, dec_r = out["team"][1], out["decomposed"][1]
+        assert len(set(team_r.values())) == 1 and dec_r["wrist"] == team_r["wrist"]
+        for i in range(4):
+            assert dec_r[f"finger_{i}"] == pytest.approx(team_r["wrist"] - own.sum() + own[i], abs=1e-9)
+        assert len({round(dec_r[f"finger_{i}"], 9) for i in range(4)}) > 1  # the fingers' shares differ
+    for e in envs.values():
+        e.close()
+
+
+@pytest.mark.parametrize("algo", ["masac", "isac"])
+def test_a_critic_ensemble_is_refused(algo):
+    with pytest.raises(ValueError, match="num_critics=4"):
+        MASACConfig(algo=algo, num_critics=4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["masac", "isac"])
+def test_per_episode_team_with_prior_data_trains_and_evaluates(tmp_path, algo):
+    """The learnable formulation for the team: per-episode actions around the centred grasp, the full observation,
+    the committed train-split ceiling records as prior data; then the evaluator plays its policy in the run's own
+    episode settings."""
+    import json
+
+    from agents.evaluation import EvalSpec, evaluate
+    from agents.learned import checkpoint_task_overrides
+    from multifinger.actions import EpisodeActionConfig
+
+    task = TaskConfig(planner="geometric", action_mode="episode", observation="full", success_bonus=1.0,
+                      reward=RewardConfig(w1=0.0, w3=0.0),
+                      episode_action=EpisodeActionConfig(centre_close_time_s=2.0, centre_commands_rad=(0.4, 0.2, 0.4, 0.2)))
+    cfg = MASACConfig(algo=algo, total_steps=3, train_mode="place", learning_starts=0, gradient_steps=2,
+                      batch_size=32, checkpoint_every=50, progress=False, task=task,
+                      prior_data="results/grasp-ceiling/train-split")
+    summary = train(cfg, tmp_path / "run", object_ids=IDS)
+    assert summary["steps"] == 3 and summary["episodes"] == 3
+    rows = _rows(tmp_path / "run" / "train.csv")
+    assert all(math.isfinite(float(r["qvalue_loss_finger"])) for r in rows)  # updates from the first step
+    ck = load_checkpoint(tmp_path / "run" / FINAL_NAME, kind="masac")
+    assert ck["meta"]["observation"] == "full" and ck["meta"]["act_dim"] == {"wrist": 3, "finger": 1}
+    critics = [k for k in ck["losses"]["wrist"] if k.startswith("qvalue_network_params")]
+    assert critics and all(ck["losses"]["wrist"][k].shape[0] == 2 for k in critics)  # twin critics
+    overrides = checkpoint_task_overrides(tmp_path / "run" / FINAL_NAME)
+    assert overrides["action_mode"] == "episode" and overrides["observation"] == "full"
+    spec = EvalSpec(policy=algo, split="test", repeats=1, limit=1, planner="geometric",
+                    policy_kwargs={"checkpoint": str(tmp_path / "run" / FINAL_NAME)}, task_overrides=overrides)
+    s = evaluate(spec, tmp_path / "eval", workers=1, progress=False)
+    assert s["episodes"] == 1
+    rec = json.loads((tmp_path / "eval" / "episodes.jsonl").read_text().splitlines()[0])
+    assert rec["agent_steps"] == 1 and len(rec["transition"]["action"]) == 7
 
 
 def test_cli_refuses_a_single_agent_setting_in_one_line(tmp_path, capsys):
