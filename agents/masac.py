@@ -184,13 +184,18 @@ class CentralQ(nn.Module):
                  layer_norm=True, scale: list[nn.Module] | None = None) -> None:
         super().__init__()
         self.n_agents = n_agents
+        self.share = share
         self.scale = nn.Sequential(*(scale or []))
-        self.net = multi_agent_mlp(state_dim + joint_act_dim, 1, n_agents, share, hidden, layer_norm)
+        # every agent's input is the same (S, joint a): a shared net is evaluated once and its value given to all
+        # (the same parameters as a shared n-agent MultiAgentMLP, a quarter of the work for four fingers)
+        self.net = multi_agent_mlp(state_dim + joint_act_dim, 1, 1 if share else n_agents, share, hidden, layer_norm)
 
     def forward(self, state: torch.Tensor, *group_actions: torch.Tensor) -> torch.Tensor:
         """Q of the global state and every group's actions (flattened), the same input for each agent."""
-        x = torch.cat([self.scale(state)] + [a.flatten(-2) for a in group_actions], dim=-1)
-        return self.net(x.unsqueeze(-2).expand(*x.shape[:-1], self.n_agents, x.shape[-1]))
+        x = torch.cat([self.scale(state)] + [a.flatten(-2) for a in group_actions], dim=-1).unsqueeze(-2)
+        if self.share:
+            return self.net(x).expand(*x.shape[:-2], self.n_agents, 1)
+        return self.net(x.expand(*x.shape[:-2], self.n_agents, x.shape[-1]))
 
 
 def _dims(env) -> dict[str, dict]:
