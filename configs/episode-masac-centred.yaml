@@ -3,8 +3,9 @@
 # per episode around the train split's best fixed grasp; MASAC with critics on S and the joint action, one actor
 # and critic shared by the fingers, each finger seeing the shared block plus its own κ and τ. The prior data are
 # the same recorded episodes split into per-agent actions. The critics are twins (TorchRL's REDQ ensemble cannot
-# serve central critics). Variants: --set algo=isac, share_fingers=false, full_observation=true; with Eq. 9's
-# reward (task.success_bonus=0, task.reward.w1=5, task.reward.w3=20) also rewards=decomposed.
+# serve central critics). Variants: configs/episode-isac-centred.yaml; --set share_fingers=false,
+# full_observation=true; with Eq. 9's reward (task.success_bonus=0, task.reward.w1=5, task.reward.w3=20) also
+# rewards=decomposed.
 algo: masac
 total_steps: 400
 train_mode: place
