@@ -33,6 +33,11 @@ from multifinger.stats import failure_counts, mean_success, read_records, succes
 from multifinger.config import apply_overrides  # noqa: F401  (re-exported: EvalSpec.task_overrides' rules)
 
 SPLITS = ("train", "test")
+# Episodes a worker process runs before it is replaced by a fresh one.  Bullet's Dantzig LCP solver, which the
+# scene uses, keeps a little of every contact solve (about 0.1 MB an episode, docs/results/reproducibility.md);
+# only a process's end returns it.  Episodes do not depend on what ran before them, so recycling the workers
+# changes no record, and a long evaluation's memory stays bounded.
+RECYCLE_EPISODES = 200
 
 
 @dataclass(frozen=True)
@@ -134,7 +139,7 @@ def run_episode(task, policy, object_id: int, repeat: int, seed: int) -> dict:
 
 def _work(job: tuple[int, int, int]) -> dict:
     object_id, repeat, seed = job
-    return run_episode(_WORKER["task"], _WORKER["policy"], object_id, repeat, seed)
+    return {**run_episode(_WORKER["task"], _WORKER["policy"], object_id, repeat, seed), "worker_pid": os.getpid()}
 
 
 # ------------------------------------------------------------------ summary
@@ -253,8 +258,9 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"evaluate {spec.policy}", unit="ep")
     with open(ep_path, "a") as fh, open(timing_path, "a") as th:
         def record(rec: dict) -> None:
-            duration = rec.pop("duration_s")
-            for f, row in ((fh, rec), (th, {"object_id": rec["object_id"], "repeat": rec["repeat"], "duration_s": duration})):
+            timing = {"object_id": rec["object_id"], "repeat": rec["repeat"], "duration_s": rec.pop("duration_s"),
+                      "worker_pid": rec.pop("worker_pid")}
+            for f, row in ((fh, rec), (th, timing)):
                 f.write(json.dumps(row) + "\n")
                 f.flush()
                 os.fsync(f.fileno())
@@ -265,14 +271,17 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
 
         # episodes are written in job order whatever the number of workers, so the records file of a run
         # is the same with 1 or K workers and after an interruption and resume
-        if workers == 1 or len(todo) <= 1:
+        # a short run is played in this process; a longer one in worker processes replaced every
+        # RECYCLE_EPISODES episodes
+        if len(todo) <= 1 or (workers == 1 and len(todo) <= RECYCLE_EPISODES):
             _init_worker(dataclasses.asdict(spec))
             for job in todo:
                 record(_work(job))
             _WORKER["task"].scene.close()
         else:
             ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(dataclasses.asdict(spec),)) as pool:
+            with ctx.Pool(workers, initializer=_init_worker, initargs=(dataclasses.asdict(spec),),
+                          maxtasksperchild=RECYCLE_EPISODES) as pool:
                 for rec in pool.imap(_work, todo):
                     record(rec)
     if bar is not None:

@@ -27,6 +27,7 @@ failed episode are replayed with the evaluator's code (:mod:`agents.media`) and 
 from __future__ import annotations
 
 import argparse
+import functools
 import html
 import json
 import math
@@ -36,6 +37,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -450,7 +452,9 @@ def figure_success(rows: list[Row], entries: list[dict], ref: Row | None, path: 
     return _save(fig, path, written)
 
 
+@functools.lru_cache(maxsize=None)
 def _smallest_extent(object_id: int) -> float:
+    """The object's smallest extent (m); NaN for an id in no split."""
     from multifinger.objects import get_entry
 
     try:
@@ -557,22 +561,36 @@ def figure_curves(title: str, runs: list[TrainRun], window: int, path: Path, wri
 
 
 # ------------------------------------------------------------------ flatness terciles
+def extent_terciles(rows: list[Row]) -> list[tuple[str, Callable[[float], bool]]]:
+    """``(name, test of a smallest extent in m)`` of the flat, middle and thick objects of ``rows`` (one split's):
+    split at the terciles of their objects' smallest extents; ``[]`` when fewer than 3 extents are known."""
+    objects = {o for r in rows for o in stats.by_object(r.records)}
+    known = [v for v in map(_smallest_extent, objects) if np.isfinite(v)]
+    if len(known) < 3:
+        return []
+    e1, e2 = np.quantile(known, [1 / 3, 2 / 3])
+    return [(f"flat (< {100 * e1:.1f} cm)", lambda v: v < e1), ("middle", lambda v: e1 <= v < e2),
+            (f"thick (≥ {100 * e2:.1f} cm)", lambda v: v >= e2)]
+
+
+def _in_class(object_id: int, test: Callable[[float], bool]) -> bool:
+    """Whether the object's smallest extent passes a tercile's test (an unknown extent passes none)."""
+    v = _smallest_extent(int(object_id))
+    return bool(np.isfinite(v) and test(v))
+
+
 def tercile_table(rows: list[Row]) -> tuple[list[str], list[list[str]]]:
     """Success and the main failure per tercile of the objects' smallest extent (one split's rows)."""
-    objects = sorted({o for r in rows for o in stats.by_object(r.records)})
-    ext = {o: _smallest_extent(o) for o in objects}
-    known = [v for v in ext.values() if np.isfinite(v)]
-    if len(known) < 3:
+    bins = extent_terciles(rows)
+    if not bins:
         return [], []
-    e1, e2 = np.quantile(known, [1 / 3, 2 / 3])
-    bins = [(f"flat (< {100 * e1:.1f} cm)", lambda v: v < e1), ("middle", lambda v: e1 <= v < e2),
-            (f"thick (≥ {100 * e2:.1f} cm)", lambda v: v >= e2)]
-    header = ["policy"] + [f"{name}, {sum(1 for o in objects if test(ext[o]))} objects" for name, test in bins]
+    objects = sorted({o for r in rows for o in stats.by_object(r.records)})
+    header = ["policy"] + [f"{name}, {sum(1 for o in objects if _in_class(o, test))} objects" for name, test in bins]
     body = []
     for r in rows:
         cells = [r.name]
         for _, test in bins:
-            rs = [x for x in r.records if np.isfinite(ext.get(int(x["object_id"]), np.nan)) and test(ext[int(x["object_id"])])]
+            rs = [x for x in r.records if _in_class(x["object_id"], test)]
             if not rs:
                 cells.append("—")
                 continue
@@ -581,6 +599,83 @@ def tercile_table(rows: list[Row]) -> tuple[list[str], list[list[str]]]:
             cells.append(f"{100 * stats.mean_success(rs):.1f} % · {main}")
         body.append(cells)
     return header, body
+
+
+# ------------------------------------------------------------------ grasp parameters by object class
+# (column, physical value → the shown unit, decimals) of the 7 parameters of a per-episode decision
+GRASP_PARAMETERS = (("yaw offset (deg)", np.degrees, 1), ("palm reach (cm)", lambda v: 100 * v, 2),
+                    ("closing time (s)", np.asarray, 2)) + tuple((f"f{i} (rad)", np.asarray, 3) for i in range(4))
+FINGER_ORDER = ("f0 and f2 close towards each other along the best grasp's closing axis (at yaw offset 0), "
+                "f1 and f3 across it")
+
+
+def _episode_action_map(ev: Evaluation):
+    """The per-episode action map of the episode settings that ``ev`` ran with (its meta.json's task overrides)."""
+    from multifinger.actions import make_action_map
+    from multifinger.config import apply_overrides
+    from multifinger.task import TaskConfig
+
+    task = apply_overrides(TaskConfig(), ev.spec.get("task_overrides") or {})
+    if task.action_mode != "episode":
+        raise ValueError(f"{ev.folder / 'episodes.jsonl'} records per-episode decisions, but the task_overrides in "
+                         f"{ev.folder / 'meta.json'} give action_mode {task.action_mode!r}, not 'episode'")
+    return make_action_map(task)
+
+
+def run_decisions(ev: Evaluation, records: list[dict]) -> list[tuple[int, np.ndarray]]:
+    """``(object id, grasp parameters)`` of the episodes of one run that record their decision: yaw offset (rad),
+    palm reach (m), closing time (s) and the four finger commands (rad), from the action map of ``ev``'s settings."""
+    decided = [r for r in records if r.get("transition") is not None]
+    if not decided:
+        return []
+    amap = _episode_action_map(ev)
+    out = []
+    for r in decided:
+        try:
+            a = amap.validate(r["transition"].get("action"))
+        except ValueError as exc:
+            raise ValueError(f"{ev.folder / 'episodes.jsonl'}: the episode of object {r['object_id']}, repetition "
+                             f"{r.get('repeat')}: {exc}") from None
+        yaw, reach, close_time, commands = amap.parameters(a)
+        out.append((int(r["object_id"]), np.array([yaw, reach, close_time, *commands])))
+    return out
+
+
+def row_decisions(row: Row) -> list[tuple[int, np.ndarray]]:
+    """:func:`run_decisions` of every run of ``row`` that is one evaluation (each with its own settings); a
+    ceiling's best-of episodes come from several variants and have none."""
+    return [d for ev, rs in zip(row.evals, row.runs) if ev is not None for d in run_decisions(ev, rs)]
+
+
+def _mean_sd(values: np.ndarray, decimals: int) -> str:
+    """``"mean ± sd"`` (sample sd, 0 for one value), or "—" for no values."""
+    if len(values) == 0:
+        return "—"
+    m, s = stats.seed_spread(values)
+    return f"{m:.{decimals}f} ± {s:.{decimals}f}"
+
+
+def _parameter_cells(policy: str, class_name: str, chosen: list[tuple[int, np.ndarray]]) -> list[str]:
+    """One line of :func:`grasp_parameter_table`: the decisions ``chosen`` of one row on one class of objects."""
+    values = np.array([p for _, p in chosen]).reshape(len(chosen), len(GRASP_PARAMETERS))
+    counts = f"{_count(len({o for o, _ in chosen}), 'object')}, {_count(len(chosen), 'episode')}"
+    return [policy, f"{class_name}, {counts}"] + [_mean_sd(unit(values[:, i]), nd)
+                                                 for i, (_, unit, nd) in enumerate(GRASP_PARAMETERS)]
+
+
+def grasp_parameter_table(rows: list[Row]) -> tuple[list[str], list[list[str]]]:
+    """Mean ± sd of each chosen grasp parameter per tercile of the objects' smallest extent (one split's rows, the
+    terciles of :func:`tercile_table`): a line per tercile of each row whose episodes record their decisions."""
+    bins = extent_terciles(rows)
+    body = []
+    for r in rows if bins else []:
+        decisions = row_decisions(r)
+        if decisions:
+            body += [_parameter_cells(r.name, name, [(o, p) for o, p in decisions if _in_class(o, test)])
+                     for name, test in bins]
+    if not body:
+        return [], []
+    return ["policy", "class"] + [name for name, _, _ in GRASP_PARAMETERS], body
 
 
 # ------------------------------------------------------------------ episodes
@@ -833,6 +928,12 @@ def build_report(paths, out_dir, reference: str | None = None, table_path=None, 
             txt = f"Success and the most common failure by the {split} objects' smallest extent (terciles):"
             md += [txt, "", markdown_table(head, tb), ""]
             hb += [f"<p>{html.escape(txt)}</p>", html_table(head, tb, "terciles")]
+        head, tb = grasp_parameter_table(srows)
+        if tb:
+            txt = (f"Grasp parameters by object class: mean ± sd over the {split} episodes of each row that decides "
+                   f"once per episode, by the same terciles of the smallest extent; {FINGER_ORDER}.")
+            md += [txt, "", markdown_table(head, tb), ""]
+            hb += [f"<p>{html.escape(txt)}</p>", html_table(head, tb, "grasp-parameters")]
     frows = [r for r in rows if r.kind != "ceiling"]
     if frows:
         p = figure_failures(frows, figures / "failures.png", written)

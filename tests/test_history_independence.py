@@ -210,3 +210,18 @@ def test_more_repetitions_extend_a_folder_with_the_same_episodes(tmp_path):
     assert evaluate(one, tmp_path / "grown", progress=False)["episodes"] == 2  # a summary of what was asked
     with pytest.raises(ValueError, match="different evaluation"):
         evaluate(EvalSpec(policy="random", repeats=1, limit=2, planner="geometric"), tmp_path / "grown", progress=False)
+
+
+def test_recycled_workers_write_the_same_records(tmp_path, monkeypatch):
+    """A long evaluation runs in worker processes replaced every RECYCLE_EPISODES episodes (Bullet's solver keeps
+    memory that only a process's end returns): the records are those of one process running them all."""
+    import agents.evaluation as evaluation
+
+    spec = EvalSpec(policy="baseline", repeats=1, limit=5, planner="geometric")
+    evaluate(spec, tmp_path / "one", workers=1, progress=False)  # 5 ≤ 200: played in this process
+    monkeypatch.setattr(evaluation, "RECYCLE_EPISODES", 2)
+    evaluate(spec, tmp_path / "recycled", workers=1, progress=False)  # 5 > 2: a worker per 2 episodes
+    assert _read(tmp_path / "recycled" / "episodes.jsonl") == _read(tmp_path / "one" / "episodes.jsonl")
+    pids = [r["worker_pid"] for r in _read(tmp_path / "recycled" / "timings.jsonl")]
+    assert len(set(pids)) == 3 and pids[0] == pids[1] != pids[2] == pids[3] != pids[4], pids
+    assert {r["worker_pid"] for r in _read(tmp_path / "one" / "timings.jsonl")} == {os.getpid()}

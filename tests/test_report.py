@@ -178,6 +178,107 @@ def test_a_copied_evaluation_is_counted_once(results, tmp_path):
     assert "eval_sac_seed1: the same episode records as" in notes and "left out" in notes
 
 
+# ------------------------------------------------------------------ grasp parameters by object class
+# test objects by their smallest extent (cm): 110: 1.66, 60: 2.10 | 0: 2.50, 70: 2.52 | 30: 6.14, 10: 6.16; the
+# terciles of these six lie at 2.37 and 3.73 cm, so each pair is one class
+FLAT, MIDDLE, THICK = (110, 60), (0, 70), (30, 10)
+EPISODE_OVERRIDES = {"action_mode": "episode", "episode_action.centre_commands_rad": [0.1, 0.2, 0.3, 0.25],
+                     "episode_action.centre_close_time_s": 1.5}
+# (seed, object, action, the grasp by hand: yaw offset deg, palm reach cm, closing time s, f0..f3 rad), from
+# yaw = a0 · 45°, reach = 8 + a1 · 3 cm, time = 1.5 s · 2^a2, f_i = centre_i + a_{3+i} · 0.2 clipped to ±0.4
+DECISIONS = [
+    (0, 110, [0, 0, 0, 0, 0, 0, 0], [0, 8, 1.5, 0.1, 0.2, 0.3, 0.25]),
+    (0, 60, [1, -1, 1, 0.5, 0.5, 0.5, 0.5], [45, 5, 3, 0.2, 0.3, 0.4, 0.35]),
+    (1, 110, [-0.5, 1, -1, -0.5, 0, 0, 0], [-22.5, 11, 0.75, 0, 0.2, 0.3, 0.25]),
+    (1, 60, [0.5, 0.5, 0, 0, 0, 0, 0], [22.5, 9.5, 1.5, 0.1, 0.2, 0.3, 0.25]),
+    (0, 0, [0, 0, -0.5, 0, 0, 0, 0], [0, 8, 1.5 / 2 ** 0.5, 0.1, 0.2, 0.3, 0.25]),
+    (0, 70, [-1, 0, 0, 0, 0, 0, -1], [-45, 8, 1.5, 0.1, 0.2, 0.3, 0.05]),
+    (1, 70, [0.4, 0, 0, 0, 1, 0, 0], [18, 8, 1.5, 0.1, 0.4, 0.3, 0.25]),
+    (0, 30, [0, 0, 0, 0, 0, 1, 0], [0, 8, 1.5, 0.1, 0.2, 0.4, 0.25]),  # f2 = 0.5 clipped to the range's 0.4
+    (0, 10, [0, 0, 0.5, -1, -1, -1, -1], [0, 8, 1.5 * 2 ** 0.5, -0.1, 0, 0.1, 0.05]),
+    (1, 30, [0.2, -0.2, 0, 0, 0, 0, 0], [9, 7.4, 1.5, 0.1, 0.2, 0.3, 0.25]),
+    (1, 10, [0, 0, 0, 0, 0, 0, 0], [0, 8, 1.5, 0.1, 0.2, 0.3, 0.25]),
+]
+
+
+def make_decision_results(root: Path) -> Path:
+    """Two seeds of a per-episode policy on the six objects above (seed 1's episode of object 0 ended before its
+    decision: no transition), and a per-step baseline on the same episodes (no decisions)."""
+    res = root / "decisions"
+    objects = FLAT + MIDDLE + THICK
+    _evaluation(res / "eval_baseline", _spec(repeats=1), [_rec(o, 0, True) for o in objects])
+    for s in (0, 1):
+        recs = [_rec(o, 0, True) | {"transition": {"layout": "full", "observation": [], "action": a}}
+                for seed, o, a, _ in DECISIONS if seed == s]
+        if s == 1:
+            recs.append(_rec(0, 0, False, "physics_error"))
+        _evaluation(res / f"eval_ep_seed{s}", _spec("sac", repeats=1, kwargs={"checkpoint": f"runs/ep/seed{s}/final.pt"},
+                                                   overrides=EPISODE_OVERRIDES), recs)
+    return res
+
+
+def _rows(res: Path):
+    from agents import report
+
+    return report.build_rows(*report.discover([res]))[0]
+
+
+def _mean_sd_of(cell: str) -> tuple[float, float]:
+    mean, sd = cell.split(" ± ")
+    return float(mean), float(sd)
+
+
+def test_grasp_parameters_by_object_class_by_hand(tmp_path):
+    from agents import report
+
+    res = make_decision_results(tmp_path)
+    header, body = report.grasp_parameter_table(_rows(res))
+    assert header == ["policy", "class", "yaw offset (deg)", "palm reach (cm)", "closing time (s)",
+                      "f0 (rad)", "f1 (rad)", "f2 (rad)", "f3 (rad)"]
+    assert [line[:2] for line in body] == [  # the per-step baseline has no line
+        ["ep", "flat (< 2.4 cm), 2 objects, 4 episodes"], ["ep", "middle, 2 objects, 3 episodes"],
+        ["ep", "thick (≥ 3.7 cm), 2 objects, 4 episodes"]]
+    for line, objects in zip(body, (FLAT, MIDDLE, THICK)):
+        by_hand = np.array([grasp for _, o, _, grasp in DECISIONS if o in objects])
+        for cell, values, decimals in zip(line[2:], by_hand.T, (1, 2, 2, 3, 3, 3, 3)):
+            mean, sd = _mean_sd_of(cell)
+            half_unit = 0.5 * 10 ** -decimals + 1e-9  # the cell's rounding
+            assert mean == pytest.approx(values.mean(), abs=half_unit), (line[1], cell)
+            assert sd == pytest.approx(values.std(ddof=1), abs=half_unit), (line[1], cell)
+
+    out = tmp_path / "report"
+    assert main(["report", str(res), "--out", str(out), "--no-media"]) == 0
+    md, page = (out / "report.md").read_text(), (out / "index.html").read_text()
+    assert "Grasp parameters by object class" in md and report.markdown_table(header, body) in md
+    assert "f0 and f2 close towards each other along the best grasp's closing axis" in md
+    assert md.index("Success and the most common failure by the test objects") < md.index("Grasp parameters by")
+    assert '<table class="grasp-parameters">' in page and "thick (≥ 3.7 cm), 2 objects, 4 episodes" in page
+
+
+def test_no_grasp_parameter_table_without_decisions(results, tmp_path):
+    out = tmp_path / "report"
+    _report(results, out)
+    assert "Grasp parameters by object class" not in (out / "report.md").read_text()
+    assert "grasp-parameters" not in (out / "index.html").read_text()
+
+
+def test_decisions_need_the_per_episode_action_mode(tmp_path):
+    from agents import report
+
+    res = tmp_path / "decisions"
+    recs = [_rec(o, 0, True) | {"transition": {"layout": "full", "observation": [], "action": [0] * 7}}
+            for o in FLAT + MIDDLE]
+    _evaluation(res / "eval_ep", _spec(repeats=1, overrides={"action_mode": "absolute"}), recs)
+    with pytest.raises(ValueError, match=r"eval_ep/meta.json give action_mode 'absolute', not 'episode'"):
+        report.grasp_parameter_table(_rows(res))
+    bad = [recs[0] | {"transition": {"action": [0] * 6}}] + recs[1:]
+    shutil.rmtree(res)
+    _evaluation(res / "eval_ep", _spec(repeats=1, overrides=EPISODE_OVERRIDES), bad)
+    with pytest.raises(ValueError, match=r"episodes.jsonl: the episode of object 110, repetition 0: action must "
+                                         r"have shape \(7,\)"):
+        report.grasp_parameter_table(_rows(res))
+
+
 # ------------------------------------------------------------------ the page in a browser
 def _browser() -> str | None:
     for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
