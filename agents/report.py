@@ -18,7 +18,9 @@ fetched from the network), ``report.md`` (the same for a repository page), ``tab
 table) and ``figures/*.png``.  Every number comes from :mod:`multifinger.stats`: success with a 95 %
 bootstrap CI over objects; the paired difference from the reference row with its CI, over the episodes
 both rows ran (same object, repetition and seed); the interquartile mean and the probability of
-improvement of Agarwal et al. (2021) over a runs × objects score matrix.
+improvement of Agarwal et al. (2021) over a runs × objects score matrix.  Per split, success and the grasp
+parameters that per-episode policies chose (mapped through each evaluation's own action map) are shown by
+tercile of the objects' smallest extent (flat / middle / thick).
 
 Episode pictures: for each row (``--media-for`` chooses rows, ``--no-media`` none), one successful and one
 failed episode are replayed with the evaluator's code (:mod:`agents.media`) and shown as keyframe strips.

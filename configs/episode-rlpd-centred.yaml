@@ -4,7 +4,7 @@
 # other two at 0.2, a 2 s close (F0.4-0.2_2s_axis, 45 % there; the synergy 26 %) — instead of on the synergy.
 # The policy starts at that grasp and learns per-object corrections: each finger ±0.2 rad (clipped to the
 # command range), the closing time ×/÷ 2, the palm ±3 cm, the yaw ±45°. The prior data are re-expressed in
-# this map (the same grasps); every grid variant lies inside it. Make them first with
+# this map (the same grasps); every grid variant lies inside it. They are the committed records of
 #   multifinger ceiling --split train --repeats 1 --workers 2 --out runs/ceiling-train
 algo: sac
 total_steps: 400

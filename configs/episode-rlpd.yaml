@@ -4,7 +4,7 @@
 # phase). Reward: success of the protocol's place (Eq. 9's weights at 0, success_bonus 1). SAC in the way
 # of RLPD (Ball et al. 2023): half of every batch from prior data, a LayerNorm critic ensemble of 10 with
 # REDQ's target over a random pair, 20 updates per env step, 256-wide networks. Prior data: the grasp
-# ceiling's episodes on the train objects — make them first with
+# ceiling's episodes on the train objects, the committed records of
 #   multifinger ceiling --split train --repeats 1 --workers 2 --out runs/ceiling-train
 # Budget: 400 training episodes, the paper's (2x10^4 steps of 50-step episodes).
 algo: sac

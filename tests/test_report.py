@@ -9,6 +9,8 @@ The synthetic results (:func:`make_results`):
 * ``screen/eval_f04`` — another baseline setting on 3 episodes, two of them the reference's, one with
   another seed (not paired);
 * ``grasp`` — a grasp ceiling of two variants on 4 train objects.
+
+:func:`make_decision_results` adds per-episode decisions (the grasp parameters by object class).
 """
 
 from __future__ import annotations
@@ -212,8 +214,8 @@ def make_decision_results(root: Path) -> Path:
                 for seed, o, a, _ in DECISIONS if seed == s]
         if s == 1:
             recs.append(_rec(0, 0, False, "physics_error"))
-        _evaluation(res / f"eval_ep_seed{s}", _spec("sac", repeats=1, kwargs={"checkpoint": f"runs/ep/seed{s}/final.pt"},
-                                                   overrides=EPISODE_OVERRIDES), recs)
+        spec = _spec("sac", repeats=1, kwargs={"checkpoint": f"runs/ep/seed{s}/final.pt"}, overrides=EPISODE_OVERRIDES)
+        _evaluation(res / f"eval_ep_seed{s}", spec, recs)
     return res
 
 
