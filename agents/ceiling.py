@@ -9,7 +9,12 @@ evaluation folder per variant.  The summary gives
 * the ceiling: the share of episodes in which *some* variant succeeds — what a policy that picks the
   grasp parameters per episode could reach at most within this grid,
 
-overall, with 95 % CIs bootstrapped over objects, and per object (``per_object.csv``).
+overall, with 95 % CIs bootstrapped over objects, and per object (``per_object.csv``).  With two or more
+repetitions it also gives the **held-out per-object choice** (:func:`held_out_choice`): the success of always
+taking, for each object, the variant that succeeded most often on that object's *other* repetitions.  The
+ceiling counts an episode as won when any variant wins it, so it also counts luck: the same grasp on the
+same object succeeds in some repetitions and fails in others.  The held-out choice is what knowing each
+object's success rates (not the episode's luck) is worth.
 """
 
 from __future__ import annotations
@@ -86,10 +91,28 @@ def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFA
     summary = {"episodes_per_variant": int(some.size), "objects": len(syn.object_ids), "repeats": int(some.shape[1]),
                "synergy": rows[SYNERGY], "best_fixed": {"name": best, **rows[best]}, "ceiling": ceiling,
                "ceiling_minus_best_fixed": float(d.mean()), "variants": rows}
+    if some.shape[1] >= 2:
+        chosen = held_out_choice(stack)
+        best_t = tables[best]
+        summary["held_out_choice"] = {"mean_success": float(chosen.mean()), "ci95": list(bootstrap_ci(chosen)),
+                                      "minus_best_fixed": paired_diff(dataclasses.replace(best_t, success=chosen), best_t)}
     atomic_write_json(out / "summary.json", summary)
     _write_per_object(out / "per_object.csv", syn.object_ids, grid, stack, best)
     atomic_write_text(out / "summary.md", _markdown(summary, grid))
     return summary
+
+
+def held_out_choice(stack: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
+    """Objects × repeats: the outcome, in each episode, of the variant with the most successes on the same object's
+    other repetitions (leave one repetition out; ties go to the earliest variant of ``order``, by default the
+    variants by falling overall success).  ``stack``: variants × objects × repeats of 0/1 outcomes, ≥ 2 repeats."""
+    n_var, _, n_rep = stack.shape
+    if n_rep < 2:
+        raise ValueError(f"the held-out choice needs at least 2 repetitions, got {n_rep}")
+    order = np.argsort(-stack.mean(axis=(1, 2)), kind="stable") if order is None else np.asarray(order)
+    others = (stack.sum(axis=2, keepdims=True) - stack)[order]  # successes on the other repetitions, in tie order
+    pick = order[np.argmax(others, axis=0)]  # objects × repeats: the chosen variant
+    return np.take_along_axis(stack, pick[None], axis=0)[0]
 
 
 def _write_per_object(path: Path, object_ids, grid, stack: np.ndarray, best: str) -> None:
@@ -118,5 +141,11 @@ def _markdown(s: dict, grid) -> str:
               f"- best fixed variant: {s['best_fixed']['name']}, {fmt_pct(s['best_fixed']['mean_success'])} % "
               f"{fmt_ci(s['best_fixed']['ci95'])}",
               f"- ceiling (some variant succeeds): {fmt_pct(c['mean_success'])} % {fmt_ci(c['ci95'])}, "
-              f"{100 * s['ceiling_minus_best_fixed']:+.1f} points over the best fixed variant", ""]
+              f"{100 * s['ceiling_minus_best_fixed']:+.1f} points over the best fixed variant"]
+    if "held_out_choice" in s:
+        h = s["held_out_choice"]
+        lines.append(f"- held-out per-object choice (the variant that won most often on the object's other "
+                     f"repetitions): {fmt_pct(h['mean_success'])} % {fmt_ci(h['ci95'])}, "
+                     f"{fmt_diff(h['minus_best_fixed'])} points over the best fixed variant")
+    lines.append("")
     return "\n".join(lines)

@@ -63,11 +63,33 @@ def test_summary_by_hand(tmp_path):
     assert rows[0].startswith("object_id,smallest_extent_m,synergy,best_fixed,ceiling,synergy,F0.4,F0.3")
     assert rows[1].split(",")[2:5] == ["0.5", "0.5", "1.0"] and rows[2].split(",")[2:5] == ["0.0", "0.5", "0.5"]
     assert "best fixed variant: F0.4" in (tmp_path / "summary.md").read_text()
+    # held out (tie order F0.4, synergy, F0.3): object 0 rep 0 takes F0.4 (won rep 1) and fails, rep 1 takes the
+    # synergy (tied with F0.3 on rep 0, earlier in the order) and fails; object 10 takes F0.4 both times: 1, 0
+    h = out["held_out_choice"]
+    assert h["mean_success"] == 0.25 and h["minus_best_fixed"]["mean"] == pytest.approx(-0.25)
+    assert "held-out per-object choice" in (tmp_path / "summary.md").read_text()
     # a variant on other episodes is refused, never silently compared
     _write(tmp_path / "other" / "variants" / "synergy", dict(zip(eps, [True] * 4)), seeds)
     _write(tmp_path / "other" / "variants" / "F0.4", dict(zip(eps, [True] * 4)), {e: 99 for e in eps})
     with pytest.raises(ValueError, match="episodes"):
         summarise_ceiling(tmp_path / "other", grid[:2])
+
+
+def test_held_out_choice_finds_per_object_winners_and_not_luck():
+    from agents.ceiling import held_out_choice
+
+    # variants × objects × repeats: variant 0 always wins object 0, variant 1 always object 1 → a per-object choice
+    # wins every episode, though each fixed variant wins half
+    stack = np.zeros((2, 2, 3))
+    stack[0, 0], stack[1, 1] = 1, 1
+    assert held_out_choice(stack).tolist() == [[1, 1, 1], [1, 1, 1]]
+    # pure luck: one success per object, in a different repetition for each variant → the other repetitions always
+    # point at the variant that does not win this one; the ceiling would count 2 of 3 episodes
+    luck = np.zeros((2, 1, 3))
+    luck[0, 0, 0], luck[1, 0, 1] = 1, 1
+    assert held_out_choice(luck).tolist() == [[0, 0, 0]]
+    with pytest.raises(ValueError, match="2 repetitions"):
+        held_out_choice(np.zeros((2, 3, 1)))
 
 
 def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):

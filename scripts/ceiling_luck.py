@@ -1,0 +1,60 @@
+"""How much of the grasp ceiling is luck: the ceiling against the held-out per-object choice.
+
+Given two or more evaluations of the same protocol episodes (e.g. fixed grasp variants extended to the full
+protocol with ``multifinger ceiling --variants ... --repeats 5``), this prints each one's success, the
+ceiling over them (the share of episodes in which any of them succeeds) and the held-out per-object choice
+(:func:`agents.ceiling.held_out_choice`: for each object and repetition, the variant that succeeded most often
+on that object's other repetitions), with 95 % CIs over objects and the choice's paired difference from the
+best single variant.  The last line is one JSON object with the same figures.
+
+    python scripts/ceiling_luck.py results/grasp-ceiling/test-full-protocol/F0.4_2s \\
+        results/grasp-ceiling/test-full-protocol/F0.4-0.2_2s_axis
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agents.ceiling import held_out_choice  # noqa: E402
+from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records, success_table  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("folders", nargs="+", type=Path, help="evaluation folders of the same episodes (≥ 2)")
+    args = p.parse_args(argv)
+    if len(args.folders) < 2:
+        p.error(f"give at least 2 evaluation folders, got {len(args.folders)}")
+    tables = {f.name: success_table(read_records(f / "episodes.jsonl")) for f in args.folders}
+    first = next(iter(tables.values()))
+    for name, t in tables.items():
+        if t.object_ids != first.object_ids or not np.array_equal(t.seeds, first.seeds):
+            p.error(f"{name} did not run the same episodes as {args.folders[0].name}")
+    stack = np.stack([t.success for t in tables.values()])
+    best = max(tables, key=lambda n: tables[n].success.mean())
+    some, chosen = stack.max(axis=0), held_out_choice(stack)
+    out = {"variants": {n: float(t.success.mean()) for n, t in tables.items()},
+           "ceiling": float(some.mean()), "ceiling_ci95": list(bootstrap_ci(some)),
+           "held_out_choice": float(chosen.mean()), "held_out_choice_ci95": list(bootstrap_ci(chosen)),
+           "held_out_minus_best": paired_diff(dataclasses.replace(tables[best], success=chosen), tables[best]),
+           "objects": len(first.object_ids), "repeats": int(stack.shape[2])}
+    for n, t in tables.items():
+        print(f"{n}: {fmt_pct(t.success.mean())} % {fmt_ci(bootstrap_ci(t.success))}")
+    print(f"ceiling (any of them succeeds): {fmt_pct(out['ceiling'])} % {fmt_ci(out['ceiling_ci95'])}")
+    print(f"held-out per-object choice: {fmt_pct(out['held_out_choice'])} % {fmt_ci(out['held_out_choice_ci95'])}, "
+          f"{fmt_diff(out['held_out_minus_best'])} points over {best}")
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
