@@ -31,17 +31,26 @@ def test_pretrained_actor_ships_with_its_model_card():
     assert checkpoint_task_overrides(PRETRAINED_ACTOR)["action_mode"] == "episode"
 
 
-def test_pretrained_reproduces_the_committed_evaluation_of_its_training_run(tmp_path):
-    """The shipped file is the actor of the run whose full-protocol records are committed: same episodes, same records."""
+def test_pretrained_takes_the_committed_decisions_of_its_training_run():
+    """The shipped file is the actor of the run whose full-protocol records are committed: on each recorded
+    observation it takes the recorded action.  (The records themselves are bit-identical only on one kind of
+    CPU: the vision pipeline's float32 arctan2 differs in its last bit between SIMD sets, which changes the
+    episode from there on — docs/results/reproducibility.md.)"""
+    policy = make_policy("pretrained")
+    records = [json.loads(line) for line in SEED0_EVAL.read_text().splitlines()[:50]]
+    assert len(records) == 50
+    for r in records:
+        obs, action = np.asarray(r["transition"]["observation"], np.float32), r["transition"]["action"]
+        np.testing.assert_allclose(policy.act(obs, np.random.default_rng(0)), action, atol=1e-6)
+
+
+def test_pretrained_runs_its_training_runs_episode_settings_in_the_evaluator(tmp_path):
     task = task_config_from_overrides(checkpoint_task_overrides(PRETRAINED_ACTOR))
     overrides = config_diff(task, task_config_from_overrides({}))
-    spec = EvalSpec(policy="pretrained", split="test", repeats=1, limit=2, task_overrides=overrides)
+    spec = EvalSpec(policy="pretrained", split="test", repeats=1, limit=1, task_overrides=overrides)
     evaluate(spec, tmp_path / "eval", workers=1, progress=False)
-    new = [json.loads(line) for line in (tmp_path / "eval" / "episodes.jsonl").read_text().splitlines()]
-    old = {(r["object_id"], r["repeat"]): r for r in map(json.loads, SEED0_EVAL.read_text().splitlines())}
-    assert len(new) == 2
-    for r in new:
-        assert r == old[(r["object_id"], r["repeat"])]
+    (r,) = [json.loads(line) for line in (tmp_path / "eval" / "episodes.jsonl").read_text().splitlines()]
+    assert r["agent_steps"] == 1 and r["transition"]["layout"] == "full" and len(r["transition"]["action"]) == 7
 
 
 def test_critics_choice_picks_the_candidate_with_the_highest_mean_q():
