@@ -2,7 +2,7 @@
 
 :func:`main` builds the whole parser: the simulation core's sub-commands (``bench``, ``lift-test``,
 ``vision``, from :mod:`multifinger.cli` and :mod:`multifinger.vision.cli`), the ones that run
-policies (``evaluate``, ``quickstart``, here), ``train`` (:mod:`agents.train_cli`), ``report``
+policies (``evaluate``, ``sweep``, ``quickstart``, here), ``train`` (:mod:`agents.train_cli`), ``report``
 (:mod:`agents.report`) and ``episode`` (:mod:`agents.media`).
 
 Bad input ends in one line on stderr naming the value and what was expected, with exit status 2:
@@ -25,11 +25,23 @@ from multifinger.cli import (PLANNERS, Parser, existing_file, key_value, non_neg
                              parse_key_values, positive_int, task_config_from_overrides)
 from multifinger.vision import cli as vision_cli
 
-__all__ = ["build_parser", "main", "parse_key_values", "register"]
+__all__ = ["build_parser", "evaluation_spec", "main", "parse_key_values", "ray_address", "register"]
 
 # ------------------------------------------------------------------ evaluate
 def _evaluate(args: argparse.Namespace) -> None:
-    from agents.evaluation import EvalSpec, evaluate
+    from agents.evaluation import evaluate
+
+    spec = _evaluation_spec(args)
+    if spec.task_overrides:
+        print(f"episode settings (the checkpoint's training run, then --set): {spec.task_overrides}")
+    summary = evaluate(spec, args.out, workers=args.workers, ray_address=args.ray)
+    _print_summary(summary)
+
+
+def _evaluation_spec(args: argparse.Namespace):
+    """The :class:`~agents.evaluation.EvalSpec` of ``multifinger evaluate``'s arguments: the policy with its
+    keywords, and the episode settings of the checkpoint's training run, then ``--set`` (each checked)."""
+    from agents.evaluation import EvalSpec
     from agents.registry import check_policy_args
     from multifinger.config import config_diff
 
@@ -44,12 +56,37 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     task = task_config_from_overrides(overrides, "the checkpoint's run config, then --set", planner=args.planner)
     overrides = config_diff(task, task_config_from_overrides({}, planner=args.planner))  # one spelling per setting
-    spec = EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
+    return EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
                     base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
-    if overrides:
-        print(f"episode settings (the checkpoint's training run, then --set): {overrides}")
-    summary = evaluate(spec, args.out, workers=args.workers)
-    _print_summary(summary)
+
+
+def evaluation_spec(argv: list[str]):
+    """The :class:`~agents.evaluation.EvalSpec` that ``multifinger evaluate *argv`` would run, built and checked;
+    nothing is run or written (a sweep evaluates its runs through it, with the command's defaults)."""
+    return _evaluation_spec(build_parser().parse_args(["evaluate", *argv]))
+
+
+def ray_address(text: str) -> str:
+    """A Ray address: ``local``, ``auto``, ``ray://HOST:PORT`` or ``HOST:PORT`` (:mod:`agents.distributed`)."""
+    from agents.distributed import check_address
+
+    try:
+        return check_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+RAY_HELP = ("run on Ray: 'local' starts Ray on this machine, 'auto' joins the running cluster, or a head node's "
+            "'ray://HOST:PORT' or 'HOST:PORT' (needs the extra: pip install 'multifinger[ray]'; unset: this machine "
+            "only)")
+
+
+# ------------------------------------------------------------------ sweep
+def _sweep(args: argparse.Namespace) -> None:
+    from agents.distributed import sweep
+
+    sweep(args.config, args.seeds, args.out, with_evaluation=args.evaluate, ray_address=args.ray,
+          echo=lambda line: print(line, flush=True))
 
 
 def _checkpoint_settings(policy: str, kwargs: dict) -> dict:
@@ -105,7 +142,8 @@ def _ceiling(args: argparse.Namespace) -> None:
 
 
 def register(sub) -> None:
-    """Add ``evaluate``, ``train``, ``report``, ``episode``, ``ceiling`` and ``quickstart`` to the ``multifinger`` parser."""
+    """Add ``evaluate``, ``sweep``, ``train``, ``report``, ``episode``, ``ceiling`` and ``quickstart`` to the
+    ``multifinger`` parser."""
     from agents import media, report, train_cli  # `multifinger train` lives with the RL code; report and episode
     from agents.evaluation import SPLITS
 
@@ -127,7 +165,24 @@ def register(sub) -> None:
                    help="episode setting of multifinger.task.TaskConfig, dotted for nested ones, e.g. "
                         "residual.latch_pose=false (repeatable; after the checkpoint's own)")
     e.add_argument("--out", type=output_folder, required=True, help="output folder (resumes a matching evaluation)")
+    e.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
+                   help=RAY_HELP.replace("run on Ray", "run the episodes as Ray tasks (instead of --workers)"))
     e.set_defaults(func=_evaluate)
+
+    w = sub.add_parser("sweep", help="train (and evaluate) every config file with every seed, optionally on Ray",
+                       description="Trains every (--config, --seed) pair into OUT/<config name>/seed<S>, as "
+                                   "'multifinger train --config FILE --seed S' does; with --evaluate, runs the test "
+                                   "protocol on each final.pt into OUT/<config name>/seed<S>/eval. Finished runs "
+                                   "are skipped, interrupted ones resumed; one line per run.")
+    w.add_argument("--config", type=train_cli.config_file, nargs="+", required=True, metavar="FILE",
+                   help="YAML files of run settings (recipes of configs/ by name, e.g. paper-sac)")
+    w.add_argument("--seeds", type=non_negative_int, nargs="+", default=[0], metavar="S", help="seeds of every config")
+    w.add_argument("--out", type=output_folder, required=True, help="sweep folder (resumes the runs in it)")
+    w.add_argument("--evaluate", action="store_true",
+                   help="evaluate each final.pt on the test protocol (multifinger evaluate's defaults)")
+    w.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
+                   help=RAY_HELP.replace("run on Ray", "run each (config, seed) as one Ray task"))
+    w.set_defaults(func=_sweep)
 
     train_cli.register(sub)
     report.register(sub)

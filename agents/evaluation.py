@@ -16,6 +16,7 @@ is reported beside it.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fcntl
 import hashlib
@@ -23,6 +24,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,6 +144,50 @@ def _work(job: tuple[int, int, int]) -> dict:
     return {**run_episode(_WORKER["task"], _WORKER["policy"], object_id, repeat, seed), "worker_pid": os.getpid()}
 
 
+def _run_here(spec_dict: dict, jobs: Iterable[tuple[int, int, int]]) -> Iterator[dict]:
+    """The records of ``jobs``, played one after another in this process by one runner (closed at the end)."""
+    _init_worker(spec_dict)
+    try:
+        for job in jobs:
+            yield _work(job)
+    finally:
+        _WORKER["task"].scene.close()
+
+
+def run_jobs(spec_dict: dict, jobs: list[tuple[int, int, int]]) -> list[dict]:
+    """The records of ``jobs`` (``(object_id, repeat, seed)``), run in this process: one chunk of an evaluation
+    for a remote worker (:mod:`agents.distributed`), which returns them to the process that writes the files."""
+    return list(_run_here(spec_dict, jobs))
+
+
+def _local_results(spec: EvalSpec, todo: list[tuple[int, int, int]], workers: int) -> Iterator[tuple[int, dict]]:
+    """``(index in todo, record)`` of every job, run on this machine: a short run in this process, a longer one in
+    ``workers`` worker processes replaced every RECYCLE_EPISODES episodes."""
+    if not todo:
+        return
+    spec_dict = dataclasses.asdict(spec)
+    if len(todo) <= 1 or (workers == 1 and len(todo) <= RECYCLE_EPISODES):
+        yield from enumerate(_run_here(spec_dict, todo))
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(spec_dict,), maxtasksperchild=RECYCLE_EPISODES) as pool:
+        yield from enumerate(pool.imap(_work, todo))
+
+
+def in_job_order(results: Iterable[tuple[int, dict]]) -> Iterator[dict]:
+    """The records of ``(index, record)`` pairs that arrive in any order, in index order: each is held back until
+    every record before it has come, so that the records file is the same whatever ran the episodes and when."""
+    held: dict[int, dict] = {}
+    nxt = 0
+    for index, rec in results:
+        held[index] = rec
+        while nxt in held:
+            yield held.pop(nxt)
+            nxt += 1
+    if held:
+        raise RuntimeError(f"episodes {sorted(held)} of this run came back without episode {nxt}")
+
+
 # ------------------------------------------------------------------ summary
 def summarise(records: list[dict], spec: EvalSpec, wall_s: float | None = None, workers: int = 1) -> dict:
     """Mean success, per-repetition success, CIs and failure reasons of a set of episode records."""
@@ -176,28 +222,85 @@ def _drop_partial_last_line(path: Path) -> None:
             os.fsync(fh.fileno())
 
 
-def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True) -> dict:
-    """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary."""
+class _RecordWriter:
+    """Appends one finished episode at a time: its record to ``episodes.jsonl``, its wall-clock and worker to
+    ``timings.jsonl`` (each line flushed and fsync'ed) and the evaluation's wall-clock so far to ``wall.json``."""
+
+    def __init__(self, out: Path, wall_s, bar=None) -> None:
+        self.out, self.wall_s, self.bar = out, wall_s, bar
+
+    def __enter__(self) -> "_RecordWriter":
+        self.records = open(self.out / "episodes.jsonl", "a")
+        self.timings = open(self.out / "timings.jsonl", "a")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.records.close()
+        self.timings.close()
+
+    def write(self, rec: dict) -> None:
+        """Write ``rec`` (a worker's record: ``duration_s`` and ``worker_pid`` go to the timings, not the record)."""
+        rec = dict(rec)
+        timing = {"object_id": rec["object_id"], "repeat": rec["repeat"], "duration_s": rec.pop("duration_s"),
+                  "worker_pid": rec.pop("worker_pid")}
+        for f, row in ((self.records, rec), (self.timings, timing)):
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        atomic_write_json(self.out / "wall.json", {"wall_s": round(self.wall_s(), 3)})
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(success=rec["success"], reason=rec["reason"][:20])
+
+
+def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True,
+             ray_address: str | None = None) -> dict:
+    """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary.
+
+    The episodes run in this process or ``workers`` local worker processes; with ``ray_address`` (``"local"``,
+    ``"auto"``, ``"ray://host:port"`` or ``"host:port"``, :func:`agents.distributed.connect`) they run as Ray tasks
+    instead.  Either way the records are written in job order, so the files are the same.
+    """
     from agents.registry import policy_names
 
     if spec.policy not in policy_names():
         raise ValueError(f"unknown policy {spec.policy!r}; expected one of {policy_names()}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if ray_address is not None:
+        from agents import distributed
+
+        distributed.check_address(ray_address)
+        distributed.import_ray()  # a missing extra fails before any file
+        if workers != 1:
+            raise ValueError(f"workers={workers} (--workers) runs local worker processes and a Ray address (--ray) "
+                             "runs the episodes on the cluster's CPUs: give one of them")
     from agents.registry import make_policy
     from multifinger.actions import make_action_map
 
     make_policy(spec.policy, **spec.policy_kwargs).check(make_action_map(_task_config(spec)))  # fail before any file
-    out = Path(out_dir)
+    with contextlib.ExitStack() as stack:
+        if ray_address is not None:  # an unreachable cluster fails before any file too
+            stack.enter_context(distributed.connect(ray_address))
+            workers = distributed.cluster_cpus()  # the summary's workers: the cluster's CPUs
+        out = Path(out_dir)
+        stack.enter_context(_folder_lock(out))
+        return _evaluate_locked(spec, out, workers, progress, ray_address)
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path) -> Iterator[None]:
+    """``out`` created and held by this process while the block runs: one writer per folder (a second process
+    would append the same episodes twice)."""
     out.mkdir(parents=True, exist_ok=True)
     lock = open(out / ".lock", "w")
-    try:  # one writer per folder: a second process would append the same episodes twice
+    try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         lock.close()
         raise RuntimeError(f"another evaluation is writing to {out}; wait for it or choose another --out") from None
     try:
-        return _evaluate_locked(spec, out, workers, progress)
+        yield
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
@@ -221,7 +324,7 @@ def code_commit() -> str | None:
     return head.stdout.strip() + ("+changes" if dirty else "")
 
 
-def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) -> dict:
+def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool, ray_address: str | None) -> dict:
     from multifinger.objects import load_split
 
     meta_path = out / "meta.json"
@@ -256,34 +359,17 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool) ->
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"evaluate {spec.policy}", unit="ep")
-    with open(ep_path, "a") as fh, open(timing_path, "a") as th:
-        def record(rec: dict) -> None:
-            timing = {"object_id": rec["object_id"], "repeat": rec["repeat"], "duration_s": rec.pop("duration_s"),
-                      "worker_pid": rec.pop("worker_pid")}
-            for f, row in ((fh, rec), (th, timing)):
-                f.write(json.dumps(row) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            atomic_write_json(wall_path, {"wall_s": round(before + time.perf_counter() - t0, 3)})
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(success=rec["success"], reason=rec["reason"][:20])
+    if ray_address is None:
+        results = _local_results(spec, todo, workers)
+    else:  # Ray tasks of EPISODES_PER_TASK episodes on the cluster evaluate() connected to
+        from agents import distributed
 
-        # episodes are written in job order whatever the number of workers, so the records file of a run
-        # is the same with 1 or K workers and after an interruption and resume
-        # a short run is played in this process; a longer one in worker processes replaced every
-        # RECYCLE_EPISODES episodes
-        if len(todo) <= 1 or (workers == 1 and len(todo) <= RECYCLE_EPISODES):
-            _init_worker(dataclasses.asdict(spec))
-            for job in todo:
-                record(_work(job))
-            _WORKER["task"].scene.close()
-        else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(dataclasses.asdict(spec),),
-                          maxtasksperchild=RECYCLE_EPISODES) as pool:
-                for rec in pool.imap(_work, todo):
-                    record(rec)
+        results = distributed.episode_results(dataclasses.asdict(spec), todo)
+    with _RecordWriter(out, lambda: before + time.perf_counter() - t0, bar) as writer:
+        # episodes are written in job order whatever ran them (this process, K workers, Ray tasks), so the
+        # records file of a run is the same for all of them and after an interruption and resume
+        for rec in in_job_order(results):
+            writer.write(rec)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
