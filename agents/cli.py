@@ -25,7 +25,7 @@ from multifinger.cli import (PLANNERS, Parser, existing_file, key_value, non_neg
                              parse_key_values, positive_int, task_config_from_overrides)
 from multifinger.vision import cli as vision_cli
 
-__all__ = ["build_parser", "evaluation_spec", "main", "parse_key_values", "ray_address", "register"]
+__all__ = ["build_parser", "main", "parse_key_values", "ray_address", "register"]
 
 # ------------------------------------------------------------------ evaluate
 def _evaluate(args: argparse.Namespace) -> None:
@@ -41,9 +41,8 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _evaluation_spec(args: argparse.Namespace):
     """The :class:`~agents.evaluation.EvalSpec` of ``multifinger evaluate``'s arguments: the policy with its
     keywords, and the episode settings of the checkpoint's training run, then ``--set`` (each checked)."""
-    from agents.evaluation import EvalSpec
+    from agents.evaluation import protocol_spec
     from agents.registry import check_policy_args
-    from multifinger.config import config_diff
 
     kwargs, overrides = parse_key_values(args.policy_arg, "--policy-arg"), parse_key_values(args.set, "--set")
     if "planner" in overrides:
@@ -52,18 +51,8 @@ def _evaluation_spec(args: argparse.Namespace):
     if args.checkpoint:
         kwargs["checkpoint"] = args.checkpoint
     check_policy_args(args.policy, kwargs)  # before the checkpoint is read; evaluate() builds the policy
-    overrides = {**_checkpoint_settings(args.policy, kwargs), **overrides}
-
-    task = task_config_from_overrides(overrides, "the checkpoint's run config, then --set", planner=args.planner)
-    overrides = config_diff(task, task_config_from_overrides({}, planner=args.planner))  # one spelling per setting
-    return EvalSpec(policy=args.policy, split=args.split, repeats=args.repeats, limit=args.limit,
-                    base_seed=args.seed, planner=args.planner, policy_kwargs=kwargs, task_overrides=overrides)
-
-
-def evaluation_spec(argv: list[str]):
-    """The :class:`~agents.evaluation.EvalSpec` that ``multifinger evaluate *argv`` would run, built and checked;
-    nothing is run or written (a sweep evaluates its runs through it, with the command's defaults)."""
-    return _evaluation_spec(build_parser().parse_args(["evaluate", *argv]))
+    return protocol_spec(args.policy, kwargs, overrides, planner=args.planner, split=args.split, repeats=args.repeats,
+                         limit=args.limit, base_seed=args.seed)
 
 
 def ray_address(text: str) -> str:
@@ -83,18 +72,10 @@ RAY_HELP = ("run on Ray: 'local' starts Ray on this machine, 'auto' joins the ru
 
 # ------------------------------------------------------------------ sweep
 def _sweep(args: argparse.Namespace) -> None:
-    from agents.distributed import sweep
+    from agents.sweep import sweep
 
     sweep(args.config, args.seeds, args.out, with_evaluation=args.evaluate, ray_address=args.ray,
           echo=lambda line: print(line, flush=True))
-
-
-def _checkpoint_settings(policy: str, kwargs: dict) -> dict:
-    """The episode settings of the training run behind ``policy``'s checkpoint (none for scripted policies)."""
-    from agents.learned import checkpoint_task_overrides, policy_checkpoint
-
-    checkpoint = policy_checkpoint(policy, kwargs)
-    return checkpoint_task_overrides(checkpoint) if checkpoint else {}
 
 
 def _print_summary(summary: dict) -> None:
@@ -107,18 +88,14 @@ def _print_summary(summary: dict) -> None:
 
 # ------------------------------------------------------------------ quickstart
 def _quickstart(args: argparse.Namespace) -> None:
-    from agents.evaluation import EvalSpec, evaluate
-    from multifinger.config import config_diff
+    from agents.evaluation import evaluate, protocol_spec
     from multifinger.stats import fmt_diff, paired_diff, read_records, success_table
 
     print(f"quickstart: the paper's baseline synergy and the shipped learned policy on the first {args.limit} test "
           "objects, one repetition, the same episodes")
-    default = task_config_from_overrides({}, planner=args.planner)
     tables = {}
     for policy in ("baseline", "pretrained"):
-        task = task_config_from_overrides(_checkpoint_settings(policy, {}), planner=args.planner)
-        spec = EvalSpec(policy=policy, split="test", repeats=1, limit=args.limit, planner=args.planner,
-                        task_overrides=config_diff(task, default))
+        spec = protocol_spec(policy, planner=args.planner, split="test", repeats=1, limit=args.limit)
         out = Path(args.out) / policy
         _print_summary(evaluate(spec, out, workers=1))
         tables[policy] = success_table(read_records(out / "episodes.jsonl"))

@@ -40,6 +40,7 @@ SPLITS = ("train", "test")
 # only a process's end returns it.  Episodes do not depend on what ran before them, so recycling the workers
 # changes no record, and a long evaluation's memory stays bounded.
 RECYCLE_EPISODES = 200
+EPISODES_PER_TASK = 10  # an evaluation's episodes per Ray task (one episode runner built per task)
 
 
 @dataclass(frozen=True)
@@ -253,6 +254,37 @@ class _RecordWriter:
             self.bar.set_postfix(success=rec["success"], reason=rec["reason"][:20])
 
 
+def protocol_spec(policy: str, policy_kwargs: dict | None = None, overrides: dict | None = None,
+                  planner: str = "ggcnn", **fields) -> EvalSpec:
+    """The :class:`EvalSpec` of ``policy`` (with ``policy_kwargs``): the episode settings of the training run behind
+    its checkpoint, if it has one, then ``overrides``, each checked and in one spelling per setting; ``fields`` are
+    EvalSpec's others (``split``, ``repeats``, ``limit``, ``base_seed``)."""
+    from agents.learned import checkpoint_task_overrides, policy_checkpoint
+    from multifinger.cli import task_config_from_overrides
+    from multifinger.config import config_diff
+
+    kwargs = dict(policy_kwargs or {})
+    checkpoint = policy_checkpoint(policy, kwargs)
+    merged = {**(checkpoint_task_overrides(checkpoint) if checkpoint else {}), **(overrides or {})}
+    task = task_config_from_overrides(merged, "the checkpoint's run config, then --set", planner=planner)
+    return EvalSpec(policy=policy, planner=planner, policy_kwargs=kwargs,
+                    task_overrides=config_diff(task, task_config_from_overrides({}, planner=planner)), **fields)
+
+
+def _ray_results(spec: EvalSpec, todo: list[tuple[int, int, int]]) -> Iterator[tuple[int, dict]]:
+    """``(index in todo, record)`` of every job, run as Ray tasks of EPISODES_PER_TASK consecutive jobs on the
+    connected cluster, in the order the tasks finish (:func:`in_job_order` restores the job order).  A Ray
+    worker process, like a local one, runs at most RECYCLE_EPISODES episodes before it is replaced."""
+    from agents import distributed
+
+    spec_dict = dataclasses.asdict(spec)
+    starts = list(range(0, len(todo), EPISODES_PER_TASK))
+    calls = [(spec_dict, todo[i:i + EPISODES_PER_TASK]) for i in starts]
+    for k, records in distributed.run_tasks(run_jobs, calls, max_calls=max(1, RECYCLE_EPISODES // EPISODES_PER_TASK)):
+        for j, rec in enumerate(records):
+            yield starts[k] + j, rec
+
+
 def evaluate(spec: EvalSpec, out_dir: str | os.PathLike, workers: int = 1, progress: bool = True,
              ray_address: str | None = None) -> dict:
     """Run (or resume) the protocol for ``spec`` into ``out_dir``; returns the summary.
@@ -362,9 +394,7 @@ def _evaluate_locked(spec: EvalSpec, out: Path, workers: int, progress: bool, ra
     if ray_address is None:
         results = _local_results(spec, todo, workers)
     else:  # Ray tasks of EPISODES_PER_TASK episodes on the cluster evaluate() connected to
-        from agents import distributed
-
-        results = distributed.episode_results(dataclasses.asdict(spec), todo)
+        results = _ray_results(spec, todo)
     with _RecordWriter(out, lambda: before + time.perf_counter() - t0, bar) as writer:
         # episodes are written in job order whatever ran them (this process, K workers, Ray tasks), so the
         # records file of a run is the same for all of them and after an interruption and resume
