@@ -95,7 +95,7 @@ def sac_policy(checkpoint: str | Path | None = None, deterministic: bool = True,
     return SACPolicy(checkpoint, deterministic=deterministic, candidates=candidates)
 
 
-PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-centred-seed0.pt"  # model card beside it
+PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-centred-eq9-seed0.pt"  # model card beside it
 
 
 def pretrained_policy(deterministic: bool = True) -> Policy:

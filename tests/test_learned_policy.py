@@ -18,13 +18,13 @@ from multifinger.cli import task_config_from_overrides
 from multifinger.config import config_diff
 
 ROOT = Path(__file__).resolve().parents[1]
-SEED0_EVAL = ROOT / "results" / "learned-grasp-parameters" / "centred" / "eval_seed0" / "episodes.jsonl"
+SEED0_EVAL = ROOT / "results" / "learned-grasp-parameters" / "centred-eq9" / "eval_seed0" / "episodes.jsonl"
 
 
 def test_pretrained_actor_ships_with_its_model_card():
     assert PRETRAINED_ACTOR.is_file() and PRETRAINED_ACTOR.stat().st_size < 1_000_000
     card = (PRETRAINED_ACTOR.parent / "MODEL_CARD.md").read_text()
-    for fact in ("configs/episode-rlpd-centred.yaml", "seed 0", "400", "train"):
+    for fact in ("configs/episode-rlpd-centred-eq9.yaml", "seed 0", "400", "train"):
         assert fact in card
     policy = make_policy("pretrained")
     assert policy.meta["act_dim"] == 7 and policy.meta["obs_dim"] == 110  # per-episode map, full observation
