@@ -29,7 +29,8 @@ import numpy as np
 from agents.evaluation import EvalSpec, evaluate
 from agents.variants import DEFAULT_GRID, SYNERGY, GraspVariant
 from multifinger.atomic import atomic_write_json, atomic_write_text
-from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records, success_table
+from multifinger.stats import (SuccessTable, bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records,
+                               success_table)
 
 
 def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn") -> EvalSpec:
@@ -92,10 +93,7 @@ def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFA
                "synergy": rows[SYNERGY], "best_fixed": {"name": best, **rows[best]}, "ceiling": ceiling,
                "ceiling_minus_best_fixed": float(d.mean()), "variants": rows}
     if some.shape[1] >= 2:
-        chosen = held_out_choice(stack)
-        best_t = tables[best]
-        summary["held_out_choice"] = {"mean_success": float(chosen.mean()), "ci95": list(bootstrap_ci(chosen)),
-                                      "minus_best_fixed": paired_diff(dataclasses.replace(best_t, success=chosen), best_t)}
+        summary["held_out_choice"] = held_out_summary(stack, tables[best])
     atomic_write_json(out / "summary.json", summary)
     _write_per_object(out / "per_object.csv", syn.object_ids, grid, stack, best)
     atomic_write_text(out / "summary.md", _markdown(summary, grid))
@@ -113,6 +111,14 @@ def held_out_choice(stack: np.ndarray, order: np.ndarray | None = None) -> np.nd
     others = (stack.sum(axis=2, keepdims=True) - stack)[order]  # successes on the other repetitions, in tie order
     pick = order[np.argmax(others, axis=0)]  # objects × repeats: the chosen variant
     return np.take_along_axis(stack, pick[None], axis=0)[0]
+
+
+def held_out_summary(stack: np.ndarray, best: SuccessTable) -> dict:
+    """The held-out choice of ``stack`` (:func:`held_out_choice`): its success with a 95 % CI over objects and its
+    paired difference from ``best``, the best single variant's table of the same episodes."""
+    chosen = held_out_choice(stack)
+    return {"mean_success": float(chosen.mean()), "ci95": list(bootstrap_ci(chosen)),
+            "minus_best_fixed": paired_diff(dataclasses.replace(best, success=chosen), best)}
 
 
 def _write_per_object(path: Path, object_ids, grid, stack: np.ndarray, best: str) -> None:

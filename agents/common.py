@@ -425,6 +425,15 @@ def load_state_checked(module: nn.Module | torch.optim.Optimizer, state: dict, w
         raise CheckpointError(f"checkpoint {path}: {what} does not match this run's network: {exc}") from exc
 
 
+def load_loss_state(loss, state: dict, what: str, path: str | os.PathLike) -> None:
+    """:func:`load_state_checked` for a loss module of :func:`sac_loss`: TorchRL registers the target-entropy
+    buffer on the loss's first use, so a checkpoint saved after training holds it and a fresh loss must first
+    create it."""
+    if "target_entropy_buffer" in state:
+        _ = loss.target_entropy
+    load_state_checked(loss, state, what, path)
+
+
 # ------------------------------------------------------------------ logging
 class RunLogger:
     """Appends rows to ``<dir>/<name>.csv`` and the numeric fields to TensorBoard under ``<dir>/tb``.

@@ -92,9 +92,14 @@ def episode_seed(base_seed: int, repeat: int, object_id: int) -> int:
 
 
 def _task_config(spec: EvalSpec):
+    return spec_task_config(dataclasses.asdict(spec))
+
+
+def spec_task_config(spec: dict):
+    """The episode settings (:class:`~multifinger.task.TaskConfig`) of an evaluation spec as ``meta.json`` holds it."""
     from multifinger.task import TaskConfig
 
-    return apply_overrides(TaskConfig(planner=spec.planner), spec.task_overrides)
+    return apply_overrides(TaskConfig(planner=spec.get("planner", "ggcnn")), spec.get("task_overrides") or {})
 
 
 # ------------------------------------------------------------------ worker side

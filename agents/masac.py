@@ -45,8 +45,8 @@ from torch import nn
 
 from agents import trainer
 from agents.common import (LOSS_COLUMNS, CheckpointError, GaussianHead, ObsScale, TrainConfig,
-                           config_from_args as _config_from_args, kt_scale_vector, load_checkpoint, load_state_checked,
-                           sac_loss, tanh_normal_actor)
+                           config_from_args as _config_from_args, kt_scale_vector, load_checkpoint, load_loss_state,
+                           load_state_checked, sac_loss, tanh_normal_actor)
 from agents.policy import ActionPolicy
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
 from agents.prior import prior_transitions
@@ -206,8 +206,7 @@ def _dims(env) -> dict[str, dict]:
 
 
 def make_actor_critic(cfg: MASACConfig, env, layout: ObservationLayout):
-    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (the loss copies it
-    into twin critics or an ensemble)."""
+    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (SACLoss twins it)."""
     from tensordict.nn import TensorDictModule
 
     dims = _dims(env)
@@ -236,13 +235,12 @@ def make_actor_critic(cfg: MASACConfig, env, layout: ObservationLayout):
 
 # ====================================================================== 5. losses, target updates, optimisers
 def make_losses(cfg: MASACConfig, actors: dict, qvalues: dict, env):
-    """Per group: ``SACLoss`` (twin Q) or REDQ's ensemble (``num_critics``) on the group's keys, its own learned α,
-    TD(0), ``SoftUpdate``, 3 Adams."""
+    """Per group: ``SACLoss`` on the group's keys (twin Q, its own learned α), TD(0), ``SoftUpdate``, 3 Adams."""
     losses, updaters, optim = {}, {}, {}
     for g in GROUPS:
         # per-agent keys; "auto" target entropy then is −dim(A_i) per agent (the group dim is a batch dim)
         losses[g], updaters[g], group_optim = sac_loss(
-            cfg, actors[g], qvalues[g], env.full_action_spec, num_critics=cfg.num_critics, action=(g, "action"),
+            cfg, actors[g], qvalues[g], env.full_action_spec, action=(g, "action"),
             state_action_value=(g, "state_action_value"), reward=(g, "reward"), done=(g, "done"),
             terminated=(g, "terminated"), priority=(g, "td_error"))
         optim.update({f"{g}/{k}": o for k, o in group_optim.items()})
@@ -289,7 +287,8 @@ def team_prior(td, slots: dict[str, np.ndarray], algo: str, rewards: str):
 
 # ====================================================================== 6. the algorithm
 class MultiAgentSAC(Algorithm):
-    """MASAC or ISAC (``cfg.algo``): one SAC per group, the team reward for every agent."""
+    """MASAC or ISAC (``cfg.algo``): one SAC per group, the team reward (or ``cfg.rewards``' decomposition) for every
+    agent."""
 
     kind = CHECKPOINT_KIND
     # team totals (comparable with the SAC columns): losses summed over groups, the joint policy's entropy
@@ -351,9 +350,7 @@ class MultiAgentSAC(Algorithm):
     def load_state_dict(self, data: dict, path: Path) -> None:
         """Load every group's loss module (the acting actors share their parameters)."""
         for g, loss in self.losses.items():
-            if "target_entropy_buffer" in data["losses"][g]:  # TorchRL registers it on the loss's first use
-                _ = loss.target_entropy
-            load_state_checked(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", path)
+            load_loss_state(loss, data["losses"][g], f"{g} loss module (actor, critics, targets, log α)", path)
 
 
 # ====================================================================== 7. entry points

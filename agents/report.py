@@ -613,11 +613,10 @@ FINGER_ORDER = ("f0 and f2 close towards each other along the best grasp's closi
 
 def _episode_action_map(ev: Evaluation):
     """The per-episode action map of the episode settings that ``ev`` ran with (its meta.json's task overrides)."""
+    from agents.evaluation import spec_task_config
     from multifinger.actions import make_action_map
-    from multifinger.config import apply_overrides
-    from multifinger.task import TaskConfig
 
-    task = apply_overrides(TaskConfig(), ev.spec.get("task_overrides") or {})
+    task = spec_task_config(ev.spec)
     if task.action_mode != "episode":
         raise ValueError(f"{ev.folder / 'episodes.jsonl'} records per-episode decisions, but the task_overrides in "
                          f"{ev.folder / 'meta.json'} give action_mode {task.action_mode!r}, not 'episode'")

@@ -25,7 +25,7 @@ import torch
 
 from agents import trainer
 from agents.common import (LOSS_COLUMNS, QNet, TrainConfig, actor_body, config_from_args as _config_from_args,
-                           load_checkpoint, load_state_checked, sac_loss, tanh_normal_actor)
+                           load_checkpoint, load_loss_state, load_state_checked, sac_loss, tanh_normal_actor)
 from agents.trainer import CHECKPOINT_NAME, FINAL_NAME, Algorithm, run_finished
 
 __all__ = ["SACConfig", "SAC", "make_env", "train", "load_actor", "load_critics", "critics_of", "config_from_args",
@@ -171,9 +171,7 @@ class SAC(Algorithm):
 
     def load_state_dict(self, data: dict, path: Path) -> None:
         """Load the loss module (the acting actor shares its parameters)."""
-        if "target_entropy_buffer" in data["loss"]:  # TorchRL registers it on the loss's first use
-            _ = self.loss_module.target_entropy
-        load_state_checked(self.loss_module, data["loss"], "loss module (actor, critics, targets, log α)", path)
+        load_loss_state(self.loss_module, data["loss"], "loss module (actor, critics, targets, log α)", path)
 
 
 # ====================================================================== 5. entry points

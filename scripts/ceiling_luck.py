@@ -14,7 +14,6 @@ best single variant.  The last line is one JSON object with the same figures.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -23,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.ceiling import held_out_choice  # noqa: E402
-from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records, success_table  # noqa: E402
+from agents.ceiling import held_out_summary  # noqa: E402
+from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, read_records, success_table  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,11 +40,11 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"{name} did not run the same episodes as {args.folders[0].name}")
     stack = np.stack([t.success for t in tables.values()])
     best = max(tables, key=lambda n: tables[n].success.mean())
-    some, chosen = stack.max(axis=0), held_out_choice(stack)
+    some, held = stack.max(axis=0), held_out_summary(stack, tables[best])
     out = {"variants": {n: float(t.success.mean()) for n, t in tables.items()},
            "ceiling": float(some.mean()), "ceiling_ci95": list(bootstrap_ci(some)),
-           "held_out_choice": float(chosen.mean()), "held_out_choice_ci95": list(bootstrap_ci(chosen)),
-           "held_out_minus_best": paired_diff(dataclasses.replace(tables[best], success=chosen), tables[best]),
+           "held_out_choice": held["mean_success"], "held_out_choice_ci95": held["ci95"],
+           "held_out_minus_best": held["minus_best_fixed"],
            "objects": len(first.object_ids), "repeats": int(stack.shape[2])}
     for n, t in tables.items():
         print(f"{n}: {fmt_pct(t.success.mean())} % {fmt_ci(bootstrap_ci(t.success))}")
