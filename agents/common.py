@@ -36,6 +36,11 @@ from torch import nn
 from multifinger.atomic import atomic_write
 from multifinger.task import TaskConfig
 
+# Episodes an evaluation or training worker process runs before it is replaced by a fresh one.  Bullet's Dantzig
+# LCP solver, which the scene uses, keeps a little of every contact solve (about 0.1 MB an episode,
+# docs/results/reproducibility.md); only a process's end returns it.  Episodes do not depend on what ran before
+# them, so recycling the workers changes no record, and long runs' memory stays bounded.
+RECYCLE_EPISODES = 200
 LOG_STD_MIN = -20.0  # SB2 sac/policies.py: LOG_STD_MIN
 LOG_STD_MAX = 2.0  # SB2 sac/policies.py: LOG_STD_MAX
 
@@ -201,6 +206,9 @@ class TrainConfig:
     checkpoint_every: int = 1_000  # ours: env steps between checkpoints (a multiple of task.max_steps)
     save_buffer: bool = True  # ours: store the replay buffer's filled part in checkpoints (exact resume)
     num_threads: int = 1  # ours: torch threads (one core per run; one thread keeps a run bit-reproducible)
+    env_workers: int = 0  # ours: 0 = the env steps in the training process; K >= 1 = K envs in worker processes,
+    #                       stepped side by side in rounds of one episode each while this process makes the
+    #                       updates, so the policy acts one round behind them (agents/envpool.py)
     progress: bool = True  # ours: tqdm bar with the live episode reward
 
     def __post_init__(self) -> None:
@@ -213,6 +221,8 @@ class TrainConfig:
         if self.checkpoint_every <= 0 or self.checkpoint_every % self.task.max_steps:
             raise ValueError(f"checkpoint_every ({self.checkpoint_every}) must be a positive multiple of task.max_steps "
                              f"({self.task.max_steps}) so that checkpoints fall on episode ends")
+        if self.env_workers < 0:
+            raise ValueError(f"env_workers must be >= 0 (0 = the env in the training process), got {self.env_workers}")
         if self.num_critics < 2:
             raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
         if not 0.0 < self.prior_ratio < 1.0:

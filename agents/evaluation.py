@@ -30,16 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.common import RECYCLE_EPISODES
 from multifinger.atomic import atomic_write_json
 from multifinger.stats import failure_counts, mean_success, read_records, success_table, table_ci, wilson_ci
 from multifinger.config import apply_overrides  # noqa: F401  (re-exported: EvalSpec.task_overrides' rules)
 
 SPLITS = ("train", "test")
-# Episodes a worker process runs before it is replaced by a fresh one.  Bullet's Dantzig LCP solver, which the
-# scene uses, keeps a little of every contact solve (about 0.1 MB an episode, docs/results/reproducibility.md);
-# only a process's end returns it.  Episodes do not depend on what ran before them, so recycling the workers
-# changes no record, and a long evaluation's memory stays bounded.
-RECYCLE_EPISODES = 200
 EPISODES_PER_TASK = 10  # an evaluation's episodes per Ray task (one episode runner built per task)
 
 

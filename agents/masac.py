@@ -35,6 +35,7 @@ Every other setting is :class:`agents.common.TrainConfig`'s — the SB2 defaults
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -299,7 +300,8 @@ class MultiAgentSAC(Algorithm):
     def __init__(self, cfg: MASACConfig, object_ids=None) -> None:
         self.cfg = cfg
         self.name = cfg.algo
-        self.env, self.raw_env = make_env(cfg, cfg.seed, object_ids)
+        self.build_env = functools.partial(make_env, cfg, object_ids=object_ids)
+        self.env, self.raw_env = self.build_env(cfg.seed)
         layout = self.raw_env.driver.task.layout
         self.dims = _dims(self.env)
         self.actors, self.bodies, qvalues = make_actor_critic(cfg, self.env, layout)
@@ -318,9 +320,10 @@ class MultiAgentSAC(Algorithm):
                      "obs_dim": {g: d["obs_dim"] for g, d in self.dims.items()},
                      "act_dim": {g: d["act_dim"] for g, d in self.dims.items()}}
 
-    def env_rng(self) -> np.random.Generator:
+    @staticmethod
+    def rng_of(raw_env) -> np.random.Generator:
         """The PettingZoo env's generator (seeded by ``reset(seed=...)``)."""
-        return self.raw_env._rng
+        return raw_env._rng
 
     def act(self, td):
         """Every group's policy sample."""

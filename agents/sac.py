@@ -16,6 +16,7 @@ TorchRL's v2 loss used here bootstraps from twin target Q-nets instead).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,9 @@ class SACConfig(TrainConfig):
         super().__post_init__()
         if not 0.0 <= self.noise_correlation < 1.0:
             raise ValueError(f"noise_correlation must lie in [0, 1), got {self.noise_correlation}")
+        if self.noise_correlation and self.env_workers > 1:
+            raise ValueError(f"noise_correlation={self.noise_correlation} follows one episode at a time; it needs "
+                             f"env_workers 0 or 1, got {self.env_workers}")
 
 
 # ====================================================================== 2. environment
@@ -126,7 +130,8 @@ class SAC(Algorithm):
     def __init__(self, cfg: SACConfig, object_ids=None, env_factory=None) -> None:
         """``env_factory(cfg, seed, object_ids) -> (torchrl_env, gym_env)`` replaces :func:`make_env`."""
         self.cfg = cfg
-        self.env, self.raw_env = (env_factory or make_env)(cfg, cfg.seed, object_ids)
+        self.build_env = functools.partial(env_factory or make_env, cfg, object_ids=object_ids)
+        self.env, self.raw_env = self.build_env(cfg.seed)
         self.actor, self.body, qvalue = make_actor_critic(cfg, self.env)
         self.loss_module, updater, self.optimisers = sac_loss(cfg, self.actor, qvalue, self.env.action_spec,
                                                                num_critics=cfg.num_critics)
@@ -138,9 +143,10 @@ class SAC(Algorithm):
                      "act_dim": self.env.action_spec.shape[-1], "hidden": list(cfg.hidden),
                      "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale}
 
-    def env_rng(self) -> np.random.Generator:
+    @staticmethod
+    def rng_of(raw_env) -> np.random.Generator:
         """The Gymnasium env's ``np_random``."""
-        return self.raw_env.np_random
+        return raw_env.np_random
 
     def act(self, td):
         """A sample of the squashed Gaussian policy: tanh(μ + σ ε), ε independent each step or AR(1) within an

@@ -4,23 +4,24 @@ An algorithm file (``agents/sac.py``, ``agents/masac.py``) defines an :class:`Al
 networks, losses and optimisers, what a replay transition keeps and how the policy acts — and
 :func:`train` does everything else, the same way for all of them:
 
-* collection: one env, ``env.step`` by ``env.step``; SB2's uniform random actions (drawn from the env's
-  action spec) for the first ``learning_starts`` steps, the exploring policy after;
+* collection: one env in this process, ``env.step`` by ``env.step``, or ``env_workers`` envs in worker
+  processes stepped side by side in rounds of one episode each (:mod:`agents.envpool`); SB2's uniform random
+  actions (drawn from the env's action spec) for the first ``learning_starts`` steps, the exploring policy after;
 * updates: every ``train_freq`` steps, ``gradient_steps`` times: a uniform batch from the replay buffer,
   one backward pass through the algorithm's summed loss, a step of every optimiser, and a soft update
   of the target critics every ``target_update_interval`` gradient steps;
 * logging: one ``train.csv`` row per episode and the same scalars to TensorBoard (``tb/``); an episode
   ended by a physics divergence is not learned from (its last transition is dropped) and is logged
   in ``events.csv`` instead;
-* checkpoints at episode ends every ``checkpoint_every`` steps (``checkpoint.pt``), exact resume from
+* checkpoints between rounds every ``checkpoint_every`` steps (``checkpoint.pt``), exact resume from
   them, a progress bar, ``final.pt`` (no replay buffer: what the evaluator loads) and ``summary.json``.
 
 Exact resume.  A checkpoint holds the networks with their targets and log α, the optimisers' moments,
 the filled part of the replay buffer (float32 observations, actions and rewards, boolean flags) with
-its write cursor, the Python, NumPy and torch RNGs and the env's generator.  Checkpoints fall on
-episode ends and the scene is rebuilt at every reset, so that generator (it draws the next episode's
-object and scene seed) is all the env state there is.  With one torch thread (``num_threads=1``) a
-resumed run makes the uninterrupted run's updates bit for bit.
+its write cursor, the Python, NumPy and torch RNGs and every env's generator.  Checkpoints fall between
+rounds, where every env stands at an episode end, and the scene is rebuilt at every reset, so those generators
+(each draws its env's next object and scene seed) are all the env state there is.  With one torch thread
+(``num_threads=1``) a resumed run makes the uninterrupted run's updates bit for bit.
 
 Kill safety.  Checkpoints, ``config.json`` and ``summary.json`` are written atomically (temp file,
 then rename); the temp file of a write cut short by a kill is removed at the next start.  CSV rows
@@ -42,6 +43,7 @@ import torch
 
 from agents.common import (CheckpointError, RunLogger, TrainConfig, config_from_dict, load_checkpoint, load_state_checked,
                            rng_state, save_checkpoint, seed_everything, set_rng_state, truncate_csv)
+from agents.envpool import make_envs
 from multifinger.atomic import atomic_write_json
 from multifinger.config import config_diff
 
@@ -51,12 +53,11 @@ TRAIN_CSV = "train"  # one row per episode in <out>/train.csv
 EVENTS_CSV = "events"  # physics divergences in <out>/events.csv
 CHECKPOINT_FORMAT = 2  # the layout written by train(); a resume refuses any other
 LIFTED_M = 0.03  # ours: train.csv's "lifted" column counts an episode whose object rose at least this high
-MAX_RESET_TRIES = 10  # resets in a row that may diverge before the run stops
 # settings a resume may change (all others must equal the checkpoint's)
 RESUMABLE_FIELDS = frozenset({"total_steps", "checkpoint_every", "save_buffer", "num_threads", "progress"})
 _RUN_FILES = (CHECKPOINT_NAME, FINAL_NAME, "config.json", "summary.json", f"{TRAIN_CSV}.csv", f"{EVENTS_CSV}.csv")
 _TRAINER_ENTRIES = frozenset({"kind", "format", "meta", "config", "step", "episode", "wall_s", "optim", "buffer",
-                              "rng", "env_rng"})
+                              "rng", "env_rng", "due"})
 
 
 class Algorithm(abc.ABC):
@@ -66,6 +67,7 @@ class Algorithm(abc.ABC):
     name: str  # "sac", "masac", "isac": the progress bar and summary.json
     env: Any  # the TorchRL env the loop steps
     raw_env: Any  # the Gymnasium / PettingZoo env inside it (its ``driver.last_info`` fills train.csv)
+    build_env: Callable  # ``build_env(seed) -> (env, raw_env)``, picklable: how env workers build their copies
     meta: dict  # what rebuilding the networks needs; a resume refuses a checkpoint with other values
     transition_keys: Sequence  # the entries of a step's TensorDict that the replay buffer keeps
     reward_keys: Sequence  # the rewards among them (scaled by reward_scale); the first is the team reward
@@ -75,9 +77,10 @@ class Algorithm(abc.ABC):
     target_updaters: Sequence  # TorchRL ``SoftUpdate`` objects
     log_fields: Sequence[str]  # the statistics :meth:`loss` returns; their episode means are train.csv columns
 
+    @staticmethod
     @abc.abstractmethod
-    def env_rng(self) -> np.random.Generator:
-        """The generator from which the env draws each episode's object and scene seed."""
+    def rng_of(raw_env) -> np.random.Generator:
+        """The generator from which ``raw_env`` draws each episode's object and scene seed."""
 
     @abc.abstractmethod
     def act(self, td):
@@ -146,8 +149,9 @@ def _check_resumable(data: dict, src: Path, meta: dict, cfg: TrainConfig) -> Non
         raise CheckpointError(f"checkpoint {src} was written with other settings: " + "; ".join(bad))
 
 
-def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float]:
-    """Put checkpoint ``data`` into the freshly built ``algo`` and empty ``rb``; returns (step, episode, wall_s)."""
+def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float, list[str]]:
+    """Put checkpoint ``data`` into the freshly built ``algo`` and empty ``rb``; returns (step, episode, wall_s)
+    and the envs' generator states."""
     _check_resumable(data, src, algo.meta, cfg)
     algo.load_state_dict(data, src)
     for name, opt in algo.optimisers.items():
@@ -155,8 +159,9 @@ def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tu
     if data["buffer"] is not None:
         load_buffer_state(rb, data["buffer"])
     set_rng_state(data["rng"])
-    algo.env_rng().bit_generator.state = json.loads(data["env_rng"])
-    return int(data["step"]), int(data["episode"]), float(data["wall_s"])
+    env_rng = json.loads(data["env_rng"])  # one env's state (an in-process run) or a list of them (env workers)
+    states = [json.dumps(s) for s in env_rng] if isinstance(env_rng, list) else [data["env_rng"]]
+    return int(data["step"]), int(data["episode"]), float(data["wall_s"]), states
 
 
 def _prepare_folder(out: Path, cfg: TrainConfig, resumed_step: int | None) -> None:
@@ -184,7 +189,6 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-    from multifinger.scene import PhysicsDivergenceError
     from multifinger.task import PHYSICS_ERROR
 
     out = Path(out_dir)
@@ -199,10 +203,15 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
     seed_everything(cfg.seed)
     algo = algorithm(cfg, **build)
     rb = make_buffer(cfg)
-    step, episode, wall_before = _restore(data, src, algo, rb, cfg) if data is not None else (0, 0, 0.0)
+    step, episode, wall_before, env_states = _restore(data, src, algo, rb, cfg) if data is not None else (0, 0, 0.0,
+                                                                                                         None)
+    due: list[int] = list(data.get("due", [])) if data is not None else []  # env steps whose updates are pending
     _prepare_folder(out, cfg, step if data is not None else None)
     logger = RunLogger(out, purge_step=step + 1)
-    t0 = time.perf_counter()
+    t0 = time.perf_counter()  # the wall-clock of a run counts its env workers' start
+    envs = make_envs(algo, cfg)
+    if env_states is not None:
+        envs.set_rng_states(env_states)
 
     def wall() -> float:
         return wall_before + time.perf_counter() - t0
@@ -210,21 +219,24 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
     def checkpoint(path: Path, with_buffer: bool) -> None:
         models = algo.state_dict()
         assert not _TRAINER_ENTRIES & set(models), "an algorithm's entries must not replace the trainer's"
+        states = envs.rng_states()
+        env_rng = states[0] if cfg.env_workers == 0 else json.dumps([json.loads(x) for x in states])
         save_checkpoint(path, {
             "kind": algo.kind, "format": CHECKPOINT_FORMAT, "meta": algo.meta, "config": cfg.to_dict(),
             "step": step, "episode": episode, "wall_s": wall(),
             "optim": {k: o.state_dict() for k, o in algo.optimisers.items()},
             "buffer": buffer_state(rb) if with_buffer else None,
-            "rng": rng_state(), "env_rng": json.dumps(algo.env_rng().bit_generator.state), **models})
+            "rng": rng_state(), "env_rng": env_rng, "due": list(due), **models})
 
-    def reset():
-        for _ in range(MAX_RESET_TRIES):
-            try:
-                return algo.env.reset()
-            except PhysicsDivergenceError as exc:  # the next try draws another object and seed
+    def new_round() -> list:
+        """Every env's first observation of its next episode (resets that diverged are logged and retried)."""
+        tds = []
+        for td, errors in envs.reset_all(meanwhile=run_due):
+            for error in errors:
                 logger.log(EVENTS_CSV, {"step": step + 1, "episode": episode, "event": f"reset_{PHYSICS_ERROR}",
-                                        "error": str(exc)}, step + 1)
-        raise RuntimeError(f"{MAX_RESET_TRIES} resets in a row diverged (events.csv has their messages)")
+                                        "error": error}, step + 1)
+            tds.append(td)
+        return tds
 
     bar = None
     if cfg.progress:
@@ -248,88 +260,112 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
         online = rb.sample(cfg.batch_size - n_prior)
         return torch.cat([online, prior[torch.randint(len(prior), (n_prior,))]], 0)
 
-    # ---- act → step → store → learn → (episode end: log, checkpoint, reset)
-    next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    td = reset()
-    ep_reward, ep_len, ep_stats = 0.0, 0, []
-    while step < cfg.total_steps:
-        if step < cfg.learning_starts:  # SB2: uniform random actions before learning starts
-            td.update(algo.env.full_action_spec.rand())
+    def update(at: int) -> None:
+        """The gradient steps due after env step ``at``; their statistics go to every episode in progress."""
+        for g in range(cfg.gradient_steps):
+            total, stats = algo.loss(sample(), at)
+            for o in algo.optimisers.values():
+                o.zero_grad(set_to_none=True)
+            total.backward()
+            for o in algo.optimisers.values():
+                o.step()
+            if (at + g) % cfg.target_update_interval == 0:
+                for u in algo.target_updaters:
+                    u.step()
+            for k in running:
+                ep_stats[k].append(stats)
+
+    def learn() -> None:
+        """Update after env step ``step`` if updates are due: now with the env in this process; with env workers,
+        while they run their next steps (``run_due``), so that the policy acts one round behind the updates."""
+        if step < cfg.learning_starts or step % cfg.train_freq or len(rb) < min_online:
+            return
+        if cfg.env_workers:
+            due.append(step)
         else:
-            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                td = algo.act(td)
-        td = algo.env.step(td)
-        info = _last_info(algo.raw_env)
-        if info.get("reason") == PHYSICS_ERROR:  # the driver ended the episode: no transition, no row
-            logger.log(EVENTS_CSV, {"step": step + 1, "episode": episode, "event": PHYSICS_ERROR,
-                                    "error": info.get("error", "")}, step + 1)
-            td, ep_reward, ep_len, ep_stats = reset(), 0.0, 0, []
-            continue
-        step += 1
-        ep_len += 1
-        ep_reward += float(td[algo.reward_keys[0]].reshape(-1)[0])
-        tr = td.select(*algo.transition_keys).apply(lambda x: x.float() if x.is_floating_point() else x)
-        if cfg.reward_scale != 1.0:
-            for k in algo.reward_keys:
-                tr[k] = tr[k] * cfg.reward_scale
-        rb.add(tr)
+            update(step)
 
-        if step >= cfg.learning_starts and step % cfg.train_freq == 0 and len(rb) >= min_online:
-            for g in range(cfg.gradient_steps):
-                total, stats = algo.loss(sample(), step)
-                for o in algo.optimisers.values():
-                    o.zero_grad(set_to_none=True)
-                total.backward()
-                for o in algo.optimisers.values():
-                    o.step()
-                if (step + g) % cfg.target_update_interval == 0:
-                    for u in algo.target_updaters:
-                        u.step()
-                ep_stats.append(stats)
-        if bar is not None:
-            bar.update(1)
-            if step % 10 == 0:
-                bar.set_postfix(ep=episode, ep_reward=f"{ep_reward:.0f}", refresh=False)
+    def run_due() -> None:
+        while due:
+            update(due.pop(0))
 
-        done = bool(td["next", "done"])
-        td = step_mdp(td)
-        if done:
-            row = {"step": step, "episode": episode, "episode_reward": ep_reward, "episode_length": ep_len,
-                   **_outcome(algo.raw_env), **_means(ep_stats, algo.log_fields), "wall_s": wall()}
-            logger.log(TRAIN_CSV, row, step)
-            episode += 1
+    # ---- rounds: every env runs one episode; act → step → store → learn per transition; between rounds, log
+    # ---- the ended episodes' rows as they end, checkpoint, start the next round
+    next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    n_envs = envs.n
+    running = list(range(n_envs))
+    ep_reward, ep_len, ep_stats = [0.0] * n_envs, [0] * n_envs, [[] for _ in range(n_envs)]
+    tds = new_round()
+    while step < cfg.total_steps:
+        for i, k in enumerate(running):
+            if step + i < cfg.learning_starts:  # SB2: uniform random actions before learning starts
+                tds[k].update(algo.env.full_action_spec.rand())
+            else:
+                with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                    tds[k] = algo.act(tds[k])
+        results = envs.step({k: tds[k] for k in running}, meanwhile=run_due)
+        for k in list(running):
+            if step >= cfg.total_steps:
+                break
+            td, info = results[k]
+            if info["reason"] == PHYSICS_ERROR:  # the driver ended the episode: no transition, no row
+                logger.log(EVENTS_CSV, {"step": step + 1, "episode": episode, "event": PHYSICS_ERROR,
+                                        "error": info["error"]}, step + 1)
+                running.remove(k)
+                continue
+            step += 1
+            ep_len[k] += 1
+            ep_reward[k] += float(td[algo.reward_keys[0]].reshape(-1)[0])
+            tr = td.select(*algo.transition_keys).apply(lambda x: x.float() if x.is_floating_point() else x)
+            if cfg.reward_scale != 1.0:
+                for key in algo.reward_keys:
+                    tr[key] = tr[key] * cfg.reward_scale
+            rb.add(tr)
+            learn()
             if bar is not None:
-                bar.set_postfix(ep=episode, last_ep_reward=f"{ep_reward:.0f}", lifted=row["lifted"])
-            ep_reward, ep_len, ep_stats = 0.0, 0, []
+                bar.update(1)
+                if step % 10 == 0:
+                    bar.set_postfix(ep=episode, ep_reward=f"{ep_reward[k]:.0f}", refresh=False)
+            done = bool(td["next", "done"])
+            tds[k] = step_mdp(td)
+            if done:
+                row = {"step": step, "episode": episode, "episode_reward": ep_reward[k], "episode_length": ep_len[k],
+                       **_outcome(info), **_means(ep_stats[k], algo.log_fields), "wall_s": wall()}
+                logger.log(TRAIN_CSV, row, step)
+                episode += 1
+                if bar is not None:
+                    bar.set_postfix(ep=episode, last_ep_reward=f"{ep_reward[k]:.0f}", lifted=row["lifted"])
+                running.remove(k)
+        if running and step < cfg.total_steps:
+            continue
+        if not running:  # the round is over: every env stands at an episode end
             if step >= next_ckpt or step >= cfg.total_steps:
                 checkpoint(ckpt_path, cfg.save_buffer)
                 next_ckpt = (step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-            td = reset()
+            if step < cfg.total_steps:
+                envs.end_round()
+                running = list(range(n_envs))
+                ep_reward, ep_len, ep_stats = [0.0] * n_envs, [0] * n_envs, [[] for _ in range(n_envs)]
+                tds = new_round()
     if bar is not None:
         bar.close()
+    run_due()
     checkpoint(out / FINAL_NAME, with_buffer=False)
     logger.close()
-    algo.env.close()
+    envs.close()
+    if cfg.env_workers:  # the training process's own env only gave the specs
+        algo.env.close()
     summary = {"algo": algo.name, "seed": cfg.seed, "steps": step, "episodes": episode, "wall_s": round(wall(), 1),
-               "steps_per_s": round(step / wall(), 2) if wall() > 0 else None,
+               "steps_per_s": round(step / wall(), 2) if wall() > 0 else None, "env_workers": cfg.env_workers,
                "final_checkpoint": str(out / FINAL_NAME), "config": cfg.to_dict()}
     atomic_write_json(out / "summary.json", summary)
     return summary
 
 
-def _last_info(raw_env) -> dict:
-    driver = getattr(raw_env, "driver", None)  # test envs without the project's driver have no info
-    return driver.last_info if driver is not None else {}
-
-
-def _outcome(raw_env) -> dict:
+def _outcome(info: dict) -> dict:
     """train.csv's outcome columns of the episode that just ended (success only where a place phase ran)."""
-    driver = getattr(raw_env, "driver", None)
-    info = _last_info(raw_env)
-    return {"success": info.get("success", "") if driver is not None and driver.mode != "train" else "",
-            "max_lift_m": float(info.get("max_lift_m", math.nan)),
-            "lifted": int(float(info.get("max_lift_m", 0.0)) >= LIFTED_M),
-            "object_id": info.get("object_id", -1)}
+    return {"success": info["success"], "max_lift_m": info["max_lift_m"],
+            "lifted": int(info["max_lift_m"] >= LIFTED_M), "object_id": info["object_id"]}
 
 
 def _means(stats: list[dict[str, float]], fields: Sequence[str]) -> dict[str, float]:

@@ -168,3 +168,76 @@ def test_resume_refuses_a_checkpoint_of_another_format(tmp_path):
     save_checkpoint(tmp_path / CHECKPOINT_NAME, {"kind": "sac", "meta": {}, "config": {}})
     with pytest.raises(CheckpointError, match="format 1"):
         train(SACConfig(task=TaskConfig(planner="geometric"), progress=False), tmp_path, resume=True, object_ids=IDS)
+
+
+def _final_state(run):
+    data = load_checkpoint(run / FINAL_NAME)
+    return data.get("loss") or data["losses"]
+
+
+def _assert_same_state(a, b):
+    if isinstance(a, dict) and not isinstance(a, torch.Tensor):
+        assert a.keys() == b.keys()
+        for k in a:
+            _assert_same_state(a[k], b[k])
+    else:
+        assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("algo", ["sac", "isac"])
+def test_one_env_worker_runs_the_in_process_episodes(algo, tmp_path):
+    """env_workers=1 runs the env in a worker process: with random actions throughout (no update, so acting one
+    round behind the updates changes nothing), the same episodes and transitions, bit for bit."""
+    from agents.masac import MASACConfig
+    from agents.masac import train as train_masac
+    from agents.sac import SACConfig
+    from agents.sac import train as train_sac
+
+    kw = dict(total_steps=60, learning_starts=60, checkpoint_every=20, task=TaskConfig(max_steps=20, planner="geometric"),
+              progress=False)
+    cfg, run = (SACConfig(**kw), train_sac) if algo == "sac" else (MASACConfig(algo="isac", **kw), train_masac)
+    run(cfg, tmp_path / "local", object_ids=IDS)
+    summary = run(dataclasses.replace(cfg, env_workers=1), tmp_path / "worker", object_ids=IDS)
+    assert summary["env_workers"] == 1 and summary["steps"] == 60
+    a, b = (load_checkpoint(tmp_path / d / CHECKPOINT_NAME)["buffer"]["transitions"] for d in ("local", "worker"))
+    _assert_same_state(a, b)
+    cols = ("step", "object_id", "episode_reward", "max_lift_m")
+    assert [[r[c] for c in cols] for r in _rows(tmp_path / "local" / "train.csv")] == \
+           [[r[c] for c in cols] for r in _rows(tmp_path / "worker" / "train.csv")]
+
+
+def test_two_env_workers_resume_exactly_and_recycling_them_changes_nothing(tmp_path, monkeypatch):
+    """Two envs in rounds: a run resumed from a checkpoint between rounds (updates still pending there), and one whose
+    workers are replaced after every round, end with the straight run's parameters; the two envs draw different
+    episodes."""
+    from agents import envpool
+    from agents.sac import SACConfig, train
+
+    cfg = SACConfig(total_steps=80, learning_starts=20, batch_size=16, checkpoint_every=40, env_workers=2,
+                    task=TaskConfig(max_steps=20, planner="geometric"), progress=False)
+    train(cfg, tmp_path / "straight", object_ids=IDS)
+    train(dataclasses.replace(cfg, total_steps=40), tmp_path / "resumed", object_ids=IDS)
+    assert load_checkpoint(tmp_path / "resumed" / CHECKPOINT_NAME)["due"] == [39, 40]  # to run during the next reset
+    train(cfg, tmp_path / "resumed", resume=True, object_ids=IDS)
+    monkeypatch.setattr(envpool, "RECYCLE_EPISODES", 1)
+    train(cfg, tmp_path / "recycled", object_ids=IDS)
+    straight = _final_state(tmp_path / "straight")
+    for other in ("resumed", "recycled"):
+        _assert_same_state(straight, _final_state(tmp_path / other))
+    rows = [_rows(tmp_path / d / "train.csv") for d in ("straight", "resumed", "recycled")]
+    cols = ("step", "episode", "object_id", "episode_reward", "actor_loss")  # all but wall_s
+    assert [[r[c] for c in cols] for r in rows[0]] == [[r[c] for c in cols] for r in rows[1]] == \
+           [[r[c] for c in cols] for r in rows[2]]
+    # two 20-step episodes per round, their steps interleaved: the first env's ends at 39, the second's at 40
+    assert [int(r["step"]) for r in rows[0]] == [39, 40, 79, 80]
+    seeds = {(r["object_id"], r["episode_reward"]) for r in rows[0]}
+    assert len(seeds) == 4  # four different episodes, none repeated by the second env
+
+
+def test_env_workers_settings_are_checked():
+    from agents.sac import SACConfig
+
+    with pytest.raises(ValueError, match="env_workers must be >= 0"):
+        SACConfig(env_workers=-1)
+    with pytest.raises(ValueError, match="noise_correlation=0.5 follows one episode"):
+        SACConfig(env_workers=2, noise_correlation=0.5)

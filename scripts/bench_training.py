@@ -1,0 +1,105 @@
+"""Training throughput: env steps per second of a recipe with 0, 1 and 2 env workers, and of Stable-Baselines3's SAC.
+
+    python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3]
+
+Each setting trains the recipe (``multifinger train --config C --steps N --set env_workers=K``) into a fresh
+temporary folder, the settings taking turns so that a change of machine load spreads over all of them; the
+figure is the trainer's own steps per second (its wall-clock counts the env workers' start, not the imports).
+``--sb3`` adds Stable-Baselines3's SAC (``pip install stable-baselines3``; not a dependency of the package) on
+the same Gymnasium env with the recipe's settings: the same episodes' mode, network sizes, buffer, batch,
+learning rate, start and entropy coefficient, one torch thread; with 2 in ``--workers`` also with two envs in
+SB3's ``SubprocVecEnv`` (one gradient step per transition).  SB3's time counts the start of its envs, as ours
+counts the start of the env workers.  The table gives each setting's median and its
+ratio to the in-process run; the last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import statistics
+import tempfile
+import time
+
+import torch
+
+from agents.train_cli import ALGOS, build_run_config
+
+
+def ours(config: str, steps: int, workers: int) -> float:
+    """Steps per second of one run of ``config`` with ``workers`` env workers."""
+    with tempfile.TemporaryDirectory() as d:
+        cfg = build_run_config(["--config", config, "--steps", str(steps), "--no-progress", "--out", d,
+                                "--set", f"env_workers={workers}"])
+        summary = importlib.import_module(ALGOS[cfg.algo].partition(":")[0]).train(cfg, d)
+    return summary["steps"] / summary["wall_s"]
+
+
+def _soft_grasp_env(cfg):
+    from envs.soft_grasp import SoftGraspEnv
+
+    return SoftGraspEnv(split=cfg.split, mode=cfg.train_mode, task_config=cfg.task_config())
+
+
+def sb3(config: str, steps: int, n_envs: int) -> float:
+    """Steps per second of Stable-Baselines3's SAC on the recipe's Gymnasium env and settings; with ``n_envs`` > 1
+    in a ``SubprocVecEnv``, making ``n_envs`` gradient steps per vector step (one per transition, as ours)."""
+    import functools
+
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    cfg = build_run_config(["--config", config, "--steps", str(steps), "--no-progress", "--out", "unused"])
+    if cfg.algo != "sac" or cfg.num_critics != 2 or cfg.prior_data is not None:
+        raise SystemExit(f"bench_training: --sb3 compares plain twin-critic SAC, not the recipe {config}")
+    torch.set_num_threads(cfg.num_threads)
+    if n_envs == 1:  # built before the clock starts, as our in-process env
+        env = _soft_grasp_env(cfg)
+    t = time.perf_counter()
+    if n_envs > 1:
+        env = SubprocVecEnv([functools.partial(_soft_grasp_env, cfg)] * n_envs, start_method="spawn")
+    model = SAC("MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.buffer_size,
+                learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
+                train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps * n_envs,
+                ent_coef=f"auto_{cfg.alpha_init}",
+                target_update_interval=cfg.target_update_interval, policy_kwargs={"net_arch": list(cfg.hidden)},
+                seed=cfg.seed, device="cpu", verbose=0)
+    model.learn(total_timesteps=steps)
+    wall = time.perf_counter() - t
+    env.close()
+    return steps / wall
+
+
+def main() -> None:
+    """Print the table and one JSON line."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", default="paper-sac", help="recipe (configs/ name or YAML path)")
+    p.add_argument("--steps", type=int, default=1000, help="env steps per run")
+    p.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2], help="env_workers settings to time")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--sb3", action="store_true", help="also time Stable-Baselines3's SAC")
+    a = p.parse_args()
+    sb3_envs = [1, 2] if 2 in a.workers else [1]
+    names = [f"ours, env_workers={w}" for w in a.workers] + ([f"SB3 SAC, {n} env" for n in sb3_envs] if a.sb3 else [])
+    runs: dict[str, list[float]] = {n: [] for n in names}
+    for r in range(a.repeats):
+        for w in a.workers:
+            runs[f"ours, env_workers={w}"].append(ours(a.config, a.steps, w))
+        if a.sb3:
+            for n in sb3_envs:
+                runs[f"SB3 SAC, {n} env"].append(sb3(a.config, a.steps, n))
+        print(f"repeat {r}: " + ", ".join(f"{n} {v[-1]:.2f}" for n, v in runs.items()), flush=True)
+    med = {n: statistics.median(v) for n, v in runs.items()}
+    base = med[names[0]]
+    print(f"{'setting':24s} {'median steps/s':>15s} {'vs ' + names[0]:>24s}")
+    for n in names:
+        print(f"{n:24s} {med[n]:15.2f} {med[n] / base:23.2f}x")
+    print(json.dumps({"config": a.config, "steps": a.steps, "repeats": a.repeats,
+                      "steps_per_s": {n: [round(x, 3) for x in v] for n, v in runs.items()},
+                      "median_steps_per_s": {n: round(m, 3) for n, m in med.items()},
+                      "ratio_to_first": {n: round(m / base, 3) for n, m in med.items()}}))
+
+
+if __name__ == "__main__":
+    main()
