@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import pickle
 from typing import Any, Callable
 
 import numpy as np
@@ -65,6 +66,16 @@ def _run(meanwhile: Callable | None) -> None:
         meanwhile()
 
 
+def _send(conn, msg) -> None:
+    """``msg`` pickled by value: ``Connection.send`` would hand torch tensors over as shared memory, one file
+    descriptor and socket round trip per tensor, which costs more than the env step."""
+    conn.send_bytes(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _recv(conn):
+    return pickle.loads(conn.recv_bytes())
+
+
 def _state(rng: np.random.Generator) -> str:
     return json.dumps(rng.bit_generator.state)
 
@@ -106,7 +117,7 @@ def _serve(conn, build: Callable, seed: int, rng_of: Callable, num_threads: int)
     try:
         while True:
             try:
-                cmd, arg = conn.recv()
+                cmd, arg = _recv(conn)
             except EOFError:  # the training process ended (or was killed)
                 return
             if cmd == "close":
@@ -123,9 +134,9 @@ def _serve(conn, build: Callable, seed: int, rng_of: Callable, num_threads: int)
                     out = None
                 else:
                     raise ValueError(f"unknown env worker command {cmd!r}")
-                conn.send(("ok", out))
+                _send(conn, ("ok", out))
             except Exception as exc:  # noqa: BLE001 - the parent re-raises it
-                conn.send(("error", f"{type(exc).__name__}: {exc}"))
+                _send(conn, ("error", f"{type(exc).__name__}: {exc}"))
     finally:
         env.close()
 
@@ -158,13 +169,17 @@ class WorkerEnvs:
         """Send every worker its command first, run ``meanwhile()`` here, then collect the answers (so the workers
         and this process work at the same time)."""
         for k, msg in calls.items():
-            self._conns[k].send(msg)
+            try:
+                _send(self._conns[k], msg)
+            except (BrokenPipeError, ConnectionError):
+                raise RuntimeError(f"env worker {k} (pid {self._procs[k].pid}) died "
+                                   f"(exit code {self._procs[k].exitcode})") from None
         _run(meanwhile)
         out = {}
         for k in calls:
             try:
-                status, value = self._conns[k].recv()
-            except EOFError:
+                status, value = _recv(self._conns[k])
+            except (EOFError, ConnectionError):
                 raise RuntimeError(f"env worker {k} (pid {self._procs[k].pid}) died "
                                    f"(exit code {self._procs[k].exitcode})") from None
             if status != "ok":
@@ -199,7 +214,7 @@ class WorkerEnvs:
     def close(self) -> None:
         for conn in self._conns:
             try:
-                conn.send(("close", None))
+                _send(conn, ("close", None))
             except (BrokenPipeError, OSError):
                 pass
         for p in self._procs:

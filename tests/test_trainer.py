@@ -241,3 +241,24 @@ def test_env_workers_settings_are_checked():
         SACConfig(env_workers=-1)
     with pytest.raises(ValueError, match="noise_correlation=0.5 follows one episode"):
         SACConfig(env_workers=2, noise_correlation=0.5)
+
+
+def test_a_dead_env_worker_is_reported_in_one_line():
+    import functools
+    import os
+    import signal
+
+    from agents import envpool
+    from agents.sac import SAC, SACConfig, make_env
+
+    cfg = SACConfig(task=TaskConfig(max_steps=20, planner="geometric"), progress=False)
+    envs = envpool.WorkerEnvs(functools.partial(make_env, cfg, object_ids=IDS), 0, 1, SAC.rng_of)
+    try:
+        (td, errors), = envs.reset_all()
+        assert errors == [] and td["observation"].shape[-1] == OBS_DIM
+        os.kill(envs._procs[0].pid, signal.SIGKILL)
+        envs._procs[0].join()
+        with pytest.raises(RuntimeError, match=r"env worker 0 \(pid \d+\) died \(exit code -9\)"):
+            envs.reset_all()
+    finally:
+        envs.close()
