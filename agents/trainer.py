@@ -263,15 +263,7 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
     def update(at: int) -> None:
         """The gradient steps due after env step ``at``; their statistics go to every episode in progress."""
         for g in range(cfg.gradient_steps):
-            total, stats = algo.loss(sample(), at)
-            for o in algo.optimisers.values():
-                o.zero_grad(set_to_none=True)
-            total.backward()
-            for o in algo.optimisers.values():
-                o.step()
-            if (at + g) % cfg.target_update_interval == 0:
-                for u in algo.target_updaters:
-                    u.step()
+            stats = gradient_step(algo, sample(), at, soft_update=(at + g) % cfg.target_update_interval == 0)
             for k in running:
                 ep_stats[k].append(stats)
 
@@ -360,6 +352,21 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
                "final_checkpoint": str(out / FINAL_NAME), "config": cfg.to_dict()}
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def gradient_step(algo: Algorithm, batch, at: int, soft_update: bool) -> dict[str, float]:
+    """One backward pass through ``algo``'s summed loss on ``batch`` at env step ``at``, a step of every optimiser
+    and, with ``soft_update``, of the target critics; returns the loss's statistics."""
+    total, stats = algo.loss(batch, at)
+    for o in algo.optimisers.values():
+        o.zero_grad(set_to_none=True)
+    total.backward()
+    for o in algo.optimisers.values():
+        o.step()
+    if soft_update:
+        for u in algo.target_updaters:
+            u.step()
+    return stats
 
 
 def _outcome(info: dict) -> dict:

@@ -1,6 +1,7 @@
 """Training throughput: env steps per second of a recipe with 0, 1 and 2 env workers, and of Stable-Baselines3's SAC.
 
     python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3]
+    python scripts/bench_training.py --updates 500 [--sb3]      # the learner alone: ms per gradient step
 
 Each setting trains the recipe (``multifinger train --config C --steps N --set env_workers=K``) into a fresh
 temporary folder, the settings taking turns so that a change of machine load spreads over all of them; the
@@ -71,6 +72,55 @@ def sb3(config: str, steps: int, n_envs: int) -> float:
     return steps / wall
 
 
+def ours_updates(config: str, n: int) -> float:
+    """Milliseconds per gradient step of our SAC on the recipe, on a buffer of 2,000 random transitions."""
+    from agents.sac import SAC
+    from agents.trainer import gradient_step, make_buffer
+
+    with tempfile.TemporaryDirectory() as d:
+        cfg = build_run_config(["--config", config, "--no-progress", "--out", d])
+    if cfg.algo != "sac":
+        raise SystemExit(f"bench_training: --updates times single-agent SAC, not the recipe {config}")
+    torch.set_num_threads(cfg.num_threads)
+    algo = SAC(cfg)
+    rb = make_buffer(cfg)
+    fake = algo.env.fake_tensordict().select(*algo.transition_keys).expand(2000).clone()
+    rb.extend(fake.apply(lambda x: torch.randn(x.shape) if x.is_floating_point() else x))
+    for i in range(10):  # warm-up
+        gradient_step(algo, rb.sample(cfg.batch_size), 10**6, soft_update=True)
+    t = time.perf_counter()
+    for i in range(n):
+        gradient_step(algo, rb.sample(cfg.batch_size), 10**6, soft_update=True)
+    algo.env.close()
+    return 1000 * (time.perf_counter() - t) / n
+
+
+def sb3_updates(config: str, n: int) -> float:
+    """Milliseconds per gradient step of Stable-Baselines3's SAC with the recipe's settings, on a buffer of 2,000
+    random transitions."""
+    import numpy as np
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    cfg = build_run_config(["--config", config, "--no-progress", "--out", "unused"])
+    torch.set_num_threads(cfg.num_threads)
+    env = _soft_grasp_env(cfg)
+    model = SAC("MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.buffer_size, batch_size=cfg.batch_size,
+                tau=cfg.tau, gamma=cfg.gamma, ent_coef=f"auto_{cfg.alpha_init}", policy_kwargs={"net_arch": list(cfg.hidden)},
+                seed=cfg.seed, device="cpu", verbose=0)
+    model.set_logger(configure(None, []))
+    rng = np.random.default_rng(0)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    for _ in range(2000):
+        model.replay_buffer.add(rng.standard_normal((1, obs_dim)), rng.standard_normal((1, obs_dim)),
+                                rng.uniform(-1, 1, (1, act_dim)), rng.standard_normal(1), np.zeros(1), [{}])
+    model.train(gradient_steps=10, batch_size=cfg.batch_size)  # warm-up
+    t = time.perf_counter()
+    model.train(gradient_steps=n, batch_size=cfg.batch_size)
+    env.close()
+    return 1000 * (time.perf_counter() - t) / n
+
+
 def main() -> None:
     """Print the table and one JSON line."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -79,7 +129,21 @@ def main() -> None:
     p.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2], help="env_workers settings to time")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sb3", action="store_true", help="also time Stable-Baselines3's SAC")
+    p.add_argument("--updates", type=int, default=0, metavar="N",
+                   help="time N gradient steps of the learner alone instead (ours; SB3's too with --sb3)")
     a = p.parse_args()
+    if a.updates:
+        times = {"ours": [], "SB3": []} if a.sb3 else {"ours": []}
+        for r in range(a.repeats):
+            times["ours"].append(ours_updates(a.config, a.updates))
+            if a.sb3:
+                times["SB3"].append(sb3_updates(a.config, a.updates))
+            print(f"repeat {r}: " + ", ".join(f"{k} {v[-1]:.2f} ms" for k, v in times.items()), flush=True)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        print(", ".join(f"{k}: median {m:.2f} ms per gradient step" for k, m in med.items()))
+        print(json.dumps({"config": a.config, "updates": a.updates, "ms_per_gradient_step": times,
+                          "median_ms": {k: round(m, 3) for k, m in med.items()}}))
+        return
     sb3_envs = [1, 2] if 2 in a.workers else [1]
     names = [f"ours, env_workers={w}" for w in a.workers] + ([f"SB3 SAC, {n} env" for n in sb3_envs] if a.sb3 else [])
     runs: dict[str, list[float]] = {n: [] for n in names}
