@@ -19,7 +19,6 @@ changes no result.
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import pickle
 from typing import Any, Callable
@@ -76,10 +75,6 @@ def _recv(conn):
     return pickle.loads(conn.recv_bytes())
 
 
-def _state(rng: np.random.Generator) -> str:
-    return json.dumps(rng.bit_generator.state)
-
-
 class LocalEnvs:
     """The one env of the run, in this process (``env_workers = 0``)."""
 
@@ -95,11 +90,11 @@ class LocalEnvs:
         _run(meanwhile)
         return {k: step_env(self.env, self.raw_env, td) for k, td in tds.items()}
 
-    def rng_states(self) -> list[str]:
-        return [_state(self.rng_of(self.raw_env))]
+    def rng_states(self) -> list[dict]:
+        return [self.rng_of(self.raw_env).bit_generator.state]
 
-    def set_rng_states(self, states: list[str]) -> None:
-        self.rng_of(self.raw_env).bit_generator.state = json.loads(states[0])
+    def set_rng_states(self, states: list[dict]) -> None:
+        self.rng_of(self.raw_env).bit_generator.state = states[0]
 
     def end_round(self) -> None:
         """Nothing to do between rounds for the in-process env."""
@@ -128,9 +123,9 @@ def _serve(conn, build: Callable, seed: int, rng_of: Callable, num_threads: int)
                 elif cmd == "step":
                     out = step_env(env, raw_env, arg)
                 elif cmd == "rng":
-                    out = _state(rng_of(raw_env))
+                    out = rng_of(raw_env).bit_generator.state
                 elif cmd == "set_rng":
-                    rng_of(raw_env).bit_generator.state = json.loads(arg)
+                    rng_of(raw_env).bit_generator.state = arg
                     out = None
                 else:
                     raise ValueError(f"unknown env worker command {cmd!r}")
@@ -152,7 +147,7 @@ class WorkerEnvs:
         self._episodes = 0  # episodes each worker has run since it started
         self._start(None)
 
-    def _start(self, states: list[str] | None) -> None:
+    def _start(self, states: list[dict] | None) -> None:
         for k in range(self.n):
             parent, child = self._ctx.Pipe()
             p = self._ctx.Process(target=_serve, args=(child, self.build, worker_seed(self.seed, k), self.rng_of,
@@ -195,11 +190,11 @@ class WorkerEnvs:
     def step(self, tds: dict[int, Any], meanwhile: Callable | None = None) -> dict[int, tuple[Any, dict]]:
         return self._call({k: ("step", td) for k, td in tds.items()}, meanwhile)
 
-    def rng_states(self) -> list[str]:
+    def rng_states(self) -> list[dict]:
         out = self._call({k: ("rng", None) for k in range(self.n)})
         return [out[k] for k in range(self.n)]
 
-    def set_rng_states(self, states: list[str]) -> None:
+    def set_rng_states(self, states: list[dict]) -> None:
         if len(states) != self.n:
             raise ValueError(f"{len(states)} env generator states for {self.n} env workers")
         self._call({k: ("set_rng", s) for k, s in enumerate(states)})

@@ -149,7 +149,7 @@ def _check_resumable(data: dict, src: Path, meta: dict, cfg: TrainConfig) -> Non
         raise CheckpointError(f"checkpoint {src} was written with other settings: " + "; ".join(bad))
 
 
-def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float, list[str]]:
+def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tuple[int, int, float, list[dict]]:
     """Put checkpoint ``data`` into the freshly built ``algo`` and empty ``rb``; returns (step, episode, wall_s)
     and the envs' generator states."""
     _check_resumable(data, src, algo.meta, cfg)
@@ -160,8 +160,8 @@ def _restore(data: dict, src: Path, algo: Algorithm, rb, cfg: TrainConfig) -> tu
         load_buffer_state(rb, data["buffer"])
     set_rng_state(data["rng"])
     env_rng = json.loads(data["env_rng"])  # one env's state (an in-process run) or a list of them (env workers)
-    states = [json.dumps(s) for s in env_rng] if isinstance(env_rng, list) else [data["env_rng"]]
-    return int(data["step"]), int(data["episode"]), float(data["wall_s"]), states
+    return int(data["step"]), int(data["episode"]), float(data["wall_s"]), env_rng if isinstance(env_rng, list) \
+        else [env_rng]
 
 
 def _prepare_folder(out: Path, cfg: TrainConfig, resumed_step: int | None) -> None:
@@ -220,7 +220,7 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
         models = algo.state_dict()
         assert not _TRAINER_ENTRIES & set(models), "an algorithm's entries must not replace the trainer's"
         states = envs.rng_states()
-        env_rng = states[0] if cfg.env_workers == 0 else json.dumps([json.loads(x) for x in states])
+        env_rng = json.dumps(states[0] if cfg.env_workers == 0 else states)
         save_checkpoint(path, {
             "kind": algo.kind, "format": CHECKPOINT_FORMAT, "meta": algo.meta, "config": cfg.to_dict(),
             "step": step, "episode": episode, "wall_s": wall(),
