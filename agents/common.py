@@ -154,6 +154,9 @@ def sac_loss(cfg: "TrainConfig", actor, qvalue, action_spec, num_critics: int = 
     if keys:
         loss.set_keys(**keys)
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+    if cfg.compile:  # in place, so the state_dict keys stay the eager loss's; a fresh compiler cache per loss, so
+        torch.compiler.reset()  # that runs one after another in a process never reach its recompilation limit
+        loss.compile(dynamic=False)
     optim = {"actor": torch.optim.Adam(list(loss.actor_network_params.flatten_keys().values()), lr=cfg.lr),
              "critic": torch.optim.Adam(list(loss.qvalue_network_params.flatten_keys().values()), lr=cfg.lr),
              "alpha": torch.optim.Adam([loss.log_alpha], lr=cfg.lr)}
@@ -209,6 +212,9 @@ class TrainConfig:
     env_workers: int = 0  # ours: 0 = the env steps in the training process; K >= 1 = K envs in worker processes,
     #                       stepped side by side in rounds of one episode each while this process makes the
     #                       updates, so the policy acts one round behind them (agents/envpool.py)
+    compile: bool = False  # ours: torch.compile each loss (its forward and backward graphs): about 3× faster
+    #                      gradient steps on a CPU after a compilation of about a minute at the start of the process;
+    #                      the losses agree with the eager ones to ~1e-7, not bit for bit (needs a C++ compiler)
     progress: bool = True  # ours: tqdm bar with the live episode reward
 
     def __post_init__(self) -> None:

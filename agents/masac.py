@@ -84,6 +84,9 @@ class MASACConfig(TrainConfig):
             #                          action only, and mis-shapes a group of one agent (the wrist)
             raise ValueError(f"num_critics={self.num_critics}: the multi-agent SACs use twin critics (num_critics=2); "
                              "REDQ's ensemble is available to single-agent SAC only")
+        if self.compile:  # measured: the groups' nested tensordicts make torch.compile recompile the losses per call
+            raise ValueError("compile=true: torch.compile recompiles the multi-agent losses at every call (their "
+                             "agent groups), which is slower than eager; compile is available to single-agent SAC")
         if self.rewards == "decomposed" and self.task.reward.w1 == 0:
             raise ValueError("rewards='decomposed' splits Eq. 9's distance term among the fingers, but task.reward.w1 "
                              "is 0: there is nothing to split (use rewards='team')")

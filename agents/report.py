@@ -193,9 +193,23 @@ def _drop_unset(value):
     return value
 
 
+@functools.cache
+def _train_defaults() -> dict:
+    """:class:`agents.common.TrainConfig`'s top-level settings and their defaults."""
+    import dataclasses
+
+    from agents.common import TrainConfig
+
+    return {f.name: f.default for f in dataclasses.fields(TrainConfig) if f.default is not dataclasses.MISSING}
+
+
 def _recipe(config: dict) -> dict:
-    """A training run's settings without what differs between the seeds of one recipe."""
-    return _drop_unset({k: v for k, v in config.items() if k not in ("seed", "progress")})
+    """A training run's settings without what differs between the seeds of one recipe, and without the shared
+    settings at their defaults: a setting added to the code later (its default keeping the old behaviour)
+    leaves the recipe of a run saved before it as it was."""
+    defaults = _train_defaults()
+    return _drop_unset({k: v for k, v in config.items()
+                        if k not in ("seed", "progress") and not (k in defaults and v == defaults[k])})
 
 
 def _protocol(spec: dict) -> str:

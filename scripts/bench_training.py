@@ -1,7 +1,7 @@
 """Training throughput: env steps per second of a recipe with 0, 1 and 2 env workers, and of Stable-Baselines3's SAC.
 
-    python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3]
-    python scripts/bench_training.py --updates 500 [--sb3]      # the learner alone: ms per gradient step
+    python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3] [--compile]
+    python scripts/bench_training.py --updates 500 [--sb3] [--compile]   # the learner alone: ms per gradient step
 
 Each setting trains the recipe (``multifinger train --config C --steps N --set env_workers=K``) into a fresh
 temporary folder, the settings taking turns so that a change of machine load spreads over all of them; the
@@ -10,8 +10,10 @@ figure is the trainer's own steps per second (its wall-clock counts the env work
 the same Gymnasium env with the recipe's settings: the same episodes' mode, network sizes, buffer, batch,
 learning rate, start and entropy coefficient, one torch thread; with 2 in ``--workers`` also with two envs in
 SB3's ``SubprocVecEnv`` (one gradient step per transition).  SB3's time counts the start of its envs, as ours
-counts the start of the env workers.  The table gives each setting's median and its
-ratio to the in-process run; the last line is one JSON object.
+counts the start of the env workers.  ``--compile`` times each of our settings also with ``compile=true``; its
+wall-clock counts the compilation, which the first process on a machine pays in full and later ones mostly
+read from torch's on-disk cache.  The table gives each setting's median and its ratio to the in-process run;
+the last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -28,11 +30,11 @@ import torch
 from agents.train_cli import ALGOS, build_run_config
 
 
-def ours(config: str, steps: int, workers: int) -> float:
-    """Steps per second of one run of ``config`` with ``workers`` env workers."""
+def ours(config: str, steps: int, workers: int, sets: list[str]) -> float:
+    """Steps per second of one run of ``config`` with ``workers`` env workers (``sets``: more ``--set`` options)."""
     with tempfile.TemporaryDirectory() as d:
         cfg = build_run_config(["--config", config, "--steps", str(steps), "--no-progress", "--out", d,
-                                "--set", f"env_workers={workers}"])
+                                "--set", f"env_workers={workers}", *sets])
         summary = importlib.import_module(ALGOS[cfg.algo].partition(":")[0]).train(cfg, d)
     return summary["steps"] / summary["wall_s"]
 
@@ -72,21 +74,23 @@ def sb3(config: str, steps: int, n_envs: int) -> float:
     return steps / wall
 
 
-def ours_updates(config: str, n: int) -> float:
-    """Milliseconds per gradient step of our SAC on the recipe, on a buffer of 2,000 random transitions."""
-    from agents.sac import SAC
+ALGORITHMS = {"sac": "agents.sac:SAC", "masac": "agents.masac:MultiAgentSAC", "isac": "agents.masac:MultiAgentSAC"}
+
+
+def ours_updates(config: str, n: int, sets: list[str]) -> float:
+    """Milliseconds per gradient step of the recipe's learner (any algorithm; ``sets``: its ``--set`` options), on a
+    buffer of 2,000 random transitions; a compiled loss (``compile=true``) is compiled before the clock starts."""
     from agents.trainer import gradient_step, make_buffer
 
     with tempfile.TemporaryDirectory() as d:
-        cfg = build_run_config(["--config", config, "--no-progress", "--out", d])
-    if cfg.algo != "sac":
-        raise SystemExit(f"bench_training: --updates times single-agent SAC, not the recipe {config}")
+        cfg = build_run_config(["--config", config, "--no-progress", "--out", d, *sets])
+    module, _, name = ALGORITHMS[cfg.algo].partition(":")
     torch.set_num_threads(cfg.num_threads)
-    algo = SAC(cfg)
+    algo = getattr(importlib.import_module(module), name)(cfg)
     rb = make_buffer(cfg)
     fake = algo.env.fake_tensordict().select(*algo.transition_keys).expand(2000).clone()
     rb.extend(fake.apply(lambda x: torch.randn(x.shape) if x.is_floating_point() else x))
-    for i in range(10):  # warm-up
+    for i in range(10):  # warm-up (and compilation)
         gradient_step(algo, rb.sample(cfg.batch_size), 10**6, soft_update=True)
     t = time.perf_counter()
     for i in range(n):
@@ -129,13 +133,16 @@ def main() -> None:
     p.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2], help="env_workers settings to time")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sb3", action="store_true", help="also time Stable-Baselines3's SAC")
+    p.add_argument("--compile", action="store_true", help="time each of our settings also with compile=true")
     p.add_argument("--updates", type=int, default=0, metavar="N",
                    help="time N gradient steps of the learner alone instead (ours; SB3's too with --sb3)")
     a = p.parse_args()
+    variants = {"ours": []} | ({"ours compiled": ["--set", "compile=true"]} if a.compile else {})
     if a.updates:
-        times = {"ours": [], "SB3": []} if a.sb3 else {"ours": []}
+        times = {k: [] for k in [*variants, *(["SB3"] if a.sb3 else [])]}
         for r in range(a.repeats):
-            times["ours"].append(ours_updates(a.config, a.updates))
+            for k, sets in variants.items():
+                times[k].append(ours_updates(a.config, a.updates, sets))
             if a.sb3:
                 times["SB3"].append(sb3_updates(a.config, a.updates))
             print(f"repeat {r}: " + ", ".join(f"{k} {v[-1]:.2f} ms" for k, v in times.items()), flush=True)
@@ -145,20 +152,22 @@ def main() -> None:
                           "median_ms": {k: round(m, 3) for k, m in med.items()}}))
         return
     sb3_envs = [1, 2] if 2 in a.workers else [1]
-    names = [f"ours, env_workers={w}" for w in a.workers] + ([f"SB3 SAC, {n} env" for n in sb3_envs] if a.sb3 else [])
+    names = [f"{k}, env_workers={w}" for k in variants for w in a.workers] + (
+        [f"SB3 SAC, {n} env" for n in sb3_envs] if a.sb3 else [])
     runs: dict[str, list[float]] = {n: [] for n in names}
     for r in range(a.repeats):
-        for w in a.workers:
-            runs[f"ours, env_workers={w}"].append(ours(a.config, a.steps, w))
+        for k, sets in variants.items():
+            for w in a.workers:
+                runs[f"{k}, env_workers={w}"].append(ours(a.config, a.steps, w, sets))
         if a.sb3:
             for n in sb3_envs:
                 runs[f"SB3 SAC, {n} env"].append(sb3(a.config, a.steps, n))
         print(f"repeat {r}: " + ", ".join(f"{n} {v[-1]:.2f}" for n, v in runs.items()), flush=True)
     med = {n: statistics.median(v) for n, v in runs.items()}
     base = med[names[0]]
-    print(f"{'setting':24s} {'median steps/s':>15s} {'vs ' + names[0]:>24s}")
+    print(f"{'setting':33s} {'median steps/s':>15s} {'vs ' + names[0]:>24s}")
     for n in names:
-        print(f"{n:24s} {med[n]:15.2f} {med[n] / base:23.2f}x")
+        print(f"{n:33s} {med[n]:15.2f} {med[n] / base:23.2f}x")
     print(json.dumps({"config": a.config, "steps": a.steps, "repeats": a.repeats,
                       "steps_per_s": {n: [round(x, 3) for x in v] for n, v in runs.items()},
                       "median_steps_per_s": {n: round(m, 3) for n, m in med.items()},

@@ -52,8 +52,9 @@ def _evaluation(folder: Path, spec: dict, records: list[dict], commit: str | Non
 def _training(folder: Path, seed: int, checkpoint: str) -> None:
     folder.mkdir(parents=True)
     config = {"algo": "sac", "seed": seed, "total_steps": 200, "lr": 0.0003, "added_later": None}
-    (folder / "config.json").write_text(json.dumps(config if seed == 0 else {k: v for k, v in config.items()
-                                                                              if k != "added_later"}))
+    if seed:  # saved by later code: without the unset setting, with two settings added since, at their defaults
+        config = {**{k: v for k, v in config.items() if k != "added_later"}, "env_workers": 0, "compile": False}
+    (folder / "config.json").write_text(json.dumps(config))
     (folder / "summary.json").write_text(json.dumps({"algo": "sac", "seed": seed, "final_checkpoint": checkpoint}))
     rows = ["step,episode,episode_reward,success,entropy,alpha"]
     rows += [f"{50 * (i + 1)},{i},{900 + i + seed},{i % 2 == 0},{1.0 - 0.1 * i},{0.1 / (i + 1)}" for i in range(8)]
@@ -108,7 +109,8 @@ def test_table_values_by_hand(results, tmp_path, capsys):
     assert ref["diff_vs_reference"] is None and ref["paired_episodes"] is None
     assert ref["failure_reasons"] == {"dropped_before_target": 1, "not_lifted": 2, "success": 3}
 
-    sac = rows["paper/sac"]  # the two seeds pooled: their configs differ only in the seed and an unset setting
+    sac = rows["paper/sac"]  # the two seeds pooled: their configs differ only in the seed, an unset setting
+    # and settings at their defaults
     assert (sac["kind"], sac["policy"], sac["seeds"], sac["episodes"], sac["objects"]) == ("learned", "sac", [0, 1], 12, 3)
     assert sac["config"] == "recipe paper/train_sac_seed*/config.json"
     assert sac["success"] == 0.75 and sac["ci95"] == [0.75, 0.75]  # every object 3 of 4
