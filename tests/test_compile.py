@@ -1,6 +1,8 @@
 """``compile=true``: torch.compile'd SAC losses agree with the eager ones, train, and resume exactly."""
 
 import dataclasses
+import os
+import shutil
 
 import pytest
 import torch
@@ -10,6 +12,9 @@ from agents.trainer import FINAL_NAME
 from multifinger.task import TaskConfig
 
 IDS = [0, 10, 20]
+# torch.compile's CPU code generation builds C++ (inductor looks for $CXX, then g++ or clang++)
+needs_compiler = pytest.mark.skipif(not any(shutil.which(c) for c in (os.environ.get("CXX", "g++"), "g++", "clang++")),
+                                    reason="torch.compile needs a C++ compiler")
 
 
 def _random_batch(algo, n=64):
@@ -18,6 +23,7 @@ def _random_batch(algo, n=64):
     return fake.apply(lambda x: torch.rand(x.shape, generator=gen) * 2 - 1 if x.is_floating_point() else x)
 
 
+@needs_compiler
 def test_compiled_sac_losses_agree_with_the_eager_ones():
     """The same networks, batch and random stream: the compiled losses equal the eager ones to float32 rounding;
     the module keeps the eager loss's state_dict keys (checkpoints do not depend on the setting)."""
@@ -51,6 +57,7 @@ def test_multi_agent_sac_refuses_compile():
         MASACConfig(compile=True)
 
 
+@needs_compiler
 @pytest.mark.slow
 def test_a_compiled_run_resumes_exactly(tmp_path):
     """50 compiled steps, resumed to 100 in a fresh compilation, end where a straight 100-step run ends, bit for bit."""
