@@ -212,9 +212,9 @@ class TrainConfig:
     env_workers: int = 0  # ours: 0 = the env steps in the training process; K >= 1 = K envs in worker processes,
     #                       stepped side by side in rounds of one episode each while this process makes the
     #                       updates, so the policy acts one round behind them (agents/envpool.py)
-    compile: bool = False  # ours: torch.compile each loss (its forward and backward graphs): about 3× faster
-    #                      gradient steps on a CPU after a compilation of about a minute at the start of the process;
-    #                      the losses agree with the eager ones to ~1e-7, not bit for bit (needs a C++ compiler)
+    compile: bool = False  # ours: torch.compile each loss (its forward and backward graphs): gradient steps of the
+    #                      paper's small nets ~1.8× faster alone, a run ~7 % faster, after ~30 s of compilation; the
+    #                      losses agree with the eager ones to ~1e-7, not bit for bit (needs a C++ compiler)
     progress: bool = True  # ours: tqdm bar with the live episode reward
 
     def __post_init__(self) -> None:
