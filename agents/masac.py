@@ -360,9 +360,12 @@ class MultiAgentSAC(Algorithm):
 
 
 # ====================================================================== 7. entry points
+ALGORITHM = MultiAgentSAC  # what this module trains (MASAC and ISAC), by the names agents.train_cli.ALGOS maps here
+
+
 def train(cfg: MASACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None) -> dict:
     """Train (or resume) MASAC/ISAC into ``out_dir`` with :func:`agents.trainer.train`; returns its summary."""
-    return trainer.train(cfg, MultiAgentSAC, out_dir, resume, object_ids=object_ids)
+    return trainer.train(cfg, ALGORITHM, out_dir, resume, object_ids=object_ids)
 
 
 def load_actors(path: str | Path) -> tuple[dict[str, nn.Module], dict]:

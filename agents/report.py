@@ -185,31 +185,37 @@ def _canon(value) -> str:
     return json.dumps(value, sort_keys=True, default=str)
 
 
-def _drop_unset(value):
-    """``value`` without the settings that are ``None`` (at any depth): a setting added to the code later, unset,
-    leaves a run's recipe as it was."""
-    if isinstance(value, dict):
-        return {k: _drop_unset(v) for k, v in value.items() if v is not None}
-    return value
+_ABSENT = object()
 
 
 @functools.cache
-def _train_defaults() -> dict:
-    """:class:`agents.common.TrainConfig`'s top-level settings and their defaults."""
+def _shared_defaults() -> dict:
+    """The defaults of the settings every run has, as a saved config holds them: :class:`agents.common.TrainConfig`'s
+    and its whole ``task`` tree."""
     import dataclasses
 
     from agents.common import TrainConfig
+    from multifinger.config import to_plain
+    from multifinger.task import TaskConfig
 
-    return {f.name: f.default for f in dataclasses.fields(TrainConfig) if f.default is not dataclasses.MISSING}
+    top = {f.name: to_plain(f.default) for f in dataclasses.fields(TrainConfig) if f.default is not dataclasses.MISSING}
+    return {**top, "task": to_plain(TaskConfig())}
+
+
+def _drop_defaults(value, default):
+    """``value`` without the settings (at any depth) that are ``None`` or equal to ``default``'s at the same place:
+    a setting added to the code later, unset or at a default that keeps the old behaviour, leaves the recipe of a
+    run saved before it as it was."""
+    if not isinstance(value, dict):
+        return value
+    default = default if isinstance(default, dict) else {}
+    return {k: _drop_defaults(v, default.get(k, _ABSENT)) for k, v in value.items()
+            if v is not None and v != default.get(k, _ABSENT)}
 
 
 def _recipe(config: dict) -> dict:
-    """A training run's settings without what differs between the seeds of one recipe, and without the shared
-    settings at their defaults: a setting added to the code later (its default keeping the old behaviour)
-    leaves the recipe of a run saved before it as it was."""
-    defaults = _train_defaults()
-    return _drop_unset({k: v for k, v in config.items()
-                        if k not in ("seed", "progress") and not (k in defaults and v == defaults[k])})
+    """A training run's settings without what differs between the seeds of one recipe (:func:`_drop_defaults`)."""
+    return _drop_defaults({k: v for k, v in config.items() if k not in ("seed", "progress")}, _shared_defaults())
 
 
 def _protocol(spec: dict) -> str:

@@ -181,13 +181,16 @@ class SAC(Algorithm):
 
 
 # ====================================================================== 5. entry points
+ALGORITHM = SAC  # what this module trains (agents.trainer.Algorithm), by the name agents.train_cli.ALGOS maps here
+
+
 def train(cfg: SACConfig, out_dir: str | Path, resume: bool | str = False, object_ids=None, env_factory=None) -> dict:
     """Train (or resume) SAC into ``out_dir`` with :func:`agents.trainer.train`; returns its summary.
 
     ``env_factory(cfg, seed, object_ids) -> (torchrl_env, gym_env)`` replaces :func:`make_env` (tests
     use it to check that the learner solves a task with a known optimum).
     """
-    return trainer.train(cfg, SAC, out_dir, resume, object_ids=object_ids, env_factory=env_factory)
+    return trainer.train(cfg, ALGORITHM, out_dir, resume, object_ids=object_ids, env_factory=env_factory)
 
 
 def load_actor(path: str | Path) -> tuple[torch.nn.Module, dict]:

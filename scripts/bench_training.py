@@ -45,12 +45,21 @@ def _soft_grasp_env(cfg):
     return SoftGraspEnv(split=cfg.split, mode=cfg.train_mode, task_config=cfg.task_config())
 
 
+def _sb3_sac(cfg, env, **settings):
+    """Stable-Baselines3's SAC on ``env`` with the recipe's network, buffer, batch, learning rate, targets and
+    entropy coefficient (``settings``: further SAC arguments)."""
+    from stable_baselines3 import SAC
+
+    return SAC("MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.buffer_size, batch_size=cfg.batch_size,
+               tau=cfg.tau, gamma=cfg.gamma, ent_coef=f"auto_{cfg.alpha_init}",
+               policy_kwargs={"net_arch": list(cfg.hidden)}, seed=cfg.seed, device="cpu", verbose=0, **settings)
+
+
 def sb3(config: str, steps: int, n_envs: int) -> float:
     """Steps per second of Stable-Baselines3's SAC on the recipe's Gymnasium env and settings; with ``n_envs`` > 1
     in a ``SubprocVecEnv``, making ``n_envs`` gradient steps per vector step (one per transition, as ours)."""
     import functools
 
-    from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
     cfg = build_run_config(["--config", config, "--steps", str(steps), "--no-progress", "--out", "unused"])
@@ -62,19 +71,12 @@ def sb3(config: str, steps: int, n_envs: int) -> float:
     t = time.perf_counter()
     if n_envs > 1:
         env = SubprocVecEnv([functools.partial(_soft_grasp_env, cfg)] * n_envs, start_method="spawn")
-    model = SAC("MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.buffer_size,
-                learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
-                train_freq=cfg.train_freq, gradient_steps=cfg.gradient_steps * n_envs,
-                ent_coef=f"auto_{cfg.alpha_init}",
-                target_update_interval=cfg.target_update_interval, policy_kwargs={"net_arch": list(cfg.hidden)},
-                seed=cfg.seed, device="cpu", verbose=0)
+    model = _sb3_sac(cfg, env, learning_starts=cfg.learning_starts, train_freq=cfg.train_freq,
+                     gradient_steps=cfg.gradient_steps * n_envs, target_update_interval=cfg.target_update_interval)
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t
     env.close()
     return steps / wall
-
-
-ALGORITHMS = {"sac": "agents.sac:SAC", "masac": "agents.masac:MultiAgentSAC", "isac": "agents.masac:MultiAgentSAC"}
 
 
 def ours_updates(config: str, n: int, sets: list[str]) -> float:
@@ -84,9 +86,8 @@ def ours_updates(config: str, n: int, sets: list[str]) -> float:
 
     with tempfile.TemporaryDirectory() as d:
         cfg = build_run_config(["--config", config, "--no-progress", "--out", d, *sets])
-    module, _, name = ALGORITHMS[cfg.algo].partition(":")
     torch.set_num_threads(cfg.num_threads)
-    algo = getattr(importlib.import_module(module), name)(cfg)
+    algo = importlib.import_module(ALGOS[cfg.algo].partition(":")[0]).ALGORITHM(cfg)
     rb = make_buffer(cfg)
     fake = algo.env.fake_tensordict().select(*algo.transition_keys).expand(2000).clone()
     rb.extend(fake.apply(lambda x: torch.randn(x.shape) if x.is_floating_point() else x))
@@ -103,15 +104,12 @@ def sb3_updates(config: str, n: int) -> float:
     """Milliseconds per gradient step of Stable-Baselines3's SAC with the recipe's settings, on a buffer of 2,000
     random transitions."""
     import numpy as np
-    from stable_baselines3 import SAC
     from stable_baselines3.common.logger import configure
 
     cfg = build_run_config(["--config", config, "--no-progress", "--out", "unused"])
     torch.set_num_threads(cfg.num_threads)
     env = _soft_grasp_env(cfg)
-    model = SAC("MlpPolicy", env, learning_rate=cfg.lr, buffer_size=cfg.buffer_size, batch_size=cfg.batch_size,
-                tau=cfg.tau, gamma=cfg.gamma, ent_coef=f"auto_{cfg.alpha_init}", policy_kwargs={"net_arch": list(cfg.hidden)},
-                seed=cfg.seed, device="cpu", verbose=0)
+    model = _sb3_sac(cfg, env)
     model.set_logger(configure(None, []))
     rng = np.random.default_rng(0)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
