@@ -19,6 +19,7 @@ changes no result.
 
 from __future__ import annotations
 
+import io
 import multiprocessing as mp
 import pickle
 from typing import Any, Callable
@@ -65,10 +66,35 @@ def _run(meanwhile: Callable | None) -> None:
         meanwhile()
 
 
+def _tensordict(items: dict, batch_size):
+    from tensordict import TensorDict
+
+    return TensorDict(items, batch_size=batch_size)
+
+
+class _ByValue(pickle.Pickler):
+    """A pickler that writes tensors as NumPy arrays and TensorDicts as their items: torch's own pickling of a
+    tensor goes through its storage serialisation, which costs ~1.5 ms to write and ~2 ms to read one step's
+    TensorDict (twenty times the arrays' cost), and ``Connection.send`` would pass tensors as shared memory,
+    one file descriptor and socket round trip per tensor.  The values arrive bit for bit."""
+
+    def reducer_override(self, obj):
+        import torch
+        from tensordict import TensorDictBase
+
+        if isinstance(obj, TensorDictBase):
+            return _tensordict, (dict(obj.items()), tuple(obj.batch_size))
+        if isinstance(obj, torch.Tensor) and obj.device.type == "cpu" and not obj.requires_grad \
+                and obj.dtype != torch.bfloat16:  # NumPy has no bfloat16
+            return torch.from_numpy, (obj.numpy(),)
+        return NotImplemented
+
+
 def _send(conn, msg) -> None:
-    """``msg`` pickled by value: ``Connection.send`` would hand torch tensors over as shared memory, one file
-    descriptor and socket round trip per tensor, which costs more than the env step."""
-    conn.send_bytes(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+    """``msg`` pickled by value (:class:`_ByValue`)."""
+    buf = io.BytesIO()
+    _ByValue(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(msg)
+    conn.send_bytes(buf.getbuffer())
 
 
 def _recv(conn):

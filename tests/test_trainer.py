@@ -234,6 +234,32 @@ def test_two_env_workers_resume_exactly_and_recycling_them_changes_nothing(tmp_p
     assert len(seeds) == 4  # four different episodes, none repeated by the second env
 
 
+def test_env_worker_messages_carry_tensordicts_by_value_as_arrays():
+    """A step's message (a nested TensorDict of every dtype the env uses, plus plain values) arrives equal, with its
+    dtypes and batch size, written as arrays: smaller than torch's own pickling of the same message."""
+    import io
+    import pickle
+
+    from tensordict import TensorDict
+
+    from agents.envpool import _ByValue
+
+    td = TensorDict({"observation": torch.randn(2, 37, dtype=torch.float64), "action": torch.randn(2, 5),
+                     "is_init": torch.tensor([[True], [False]]), "count": torch.arange(2),
+                     "half": torch.randn(2, 3).to(torch.bfloat16),
+                     "next": TensorDict({"reward": torch.randn(2, 1), "done": torch.zeros(2, 1, dtype=torch.bool)},
+                                        batch_size=[2])}, batch_size=[2])
+    msg = ("ok", (td, {"reason": None, "max_lift_m": 0.1}))
+    buf = io.BytesIO()
+    _ByValue(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(msg)
+    status, (back, info) = pickle.loads(buf.getvalue())
+    assert status == "ok" and info == msg[1][1] and back.batch_size == td.batch_size
+    for key in td.keys(include_nested=True, leaves_only=True):
+        assert back[key].dtype == td[key].dtype and torch.equal(back[key], td[key]), key
+    back["action"] += 1  # the arrays are the message's own, writable memory
+    assert len(buf.getvalue()) < len(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+
+
 def test_env_workers_settings_are_checked():
     from agents.sac import SACConfig
 
