@@ -38,20 +38,30 @@ def test_main_exit_status_follows_the_verdict(monkeypatch, tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["problems"]
 
 
+_READOUTS = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import soak
+before_mb, before_fds = soak.rss_mb(), soak.open_fds()
+block = bytearray(64 * 2**20)
+block[::4096] = b"x" * len(block[::4096])  # touch every page so that it becomes resident
+files = [open(f"{sys.argv[2]}/f{i}", "w") for i in range(5)]
+grew_mb, new_fds = soak.rss_mb() - before_mb, soak.open_fds() - before_fds
+for f in files:
+    f.close()
+print(grew_mb, new_fds, soak.open_fds() - before_fds)
+"""
+
+
 def test_proc_readouts_see_an_allocation_and_open_files(tmp_path):
-    before_mb, before_fds = soak.rss_mb(), soak.open_fds()
-    block = bytearray(64 * 2**20)
-    block[:: 4096] = b"x" * len(block[:: 4096])  # touch every page so it becomes resident
-    files = [open(tmp_path / f"f{i}", "w") for i in range(5)]
-    try:
-        # half of the 64 MB: the kernel's proactive reclaim may page out other memory of the process meanwhile
-        assert soak.rss_mb() - before_mb > 32
-        assert soak.open_fds() - before_fds == 5
-    finally:
-        for f in files:
-            f.close()
-    del block
-    assert soak.open_fds() == before_fds
+    """In a fresh interpreter (in the test process, garbage of earlier tests freed meanwhile would offset the
+    allocation): 64 MB touched and five files opened show up in the read-outs, and closing the files takes
+    them off again."""
+    out = subprocess.run([sys.executable, "-c", _READOUTS, str(ROOT / "scripts"), str(tmp_path)], check=True,
+                         capture_output=True, text=True).stdout.split()
+    grew_mb, new_fds, after_close = float(out[0]), int(out[1]), int(out[2])
+    assert 60 < grew_mb < 72  # 64 MiB of pages, give or take the interpreter's own small allocations
+    assert new_fds == 5 and after_close == 0
 
 
 def test_reset_timer_wraps_the_instance_and_counts_cpu_time():
