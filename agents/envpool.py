@@ -25,6 +25,7 @@ import pickle
 from typing import Any, Callable
 
 import numpy as np
+import torch
 
 from agents.common import RECYCLE_EPISODES
 
@@ -78,9 +79,8 @@ class _ByValue(pickle.Pickler):
     TensorDict (twenty times the arrays' cost), and ``Connection.send`` would pass tensors as shared memory,
     one file descriptor and socket round trip per tensor.  The values arrive bit for bit."""
 
-    def reducer_override(self, obj):
-        import torch
-        from tensordict import TensorDictBase
+    def reducer_override(self, obj):  # called for every object of a message but the builtins
+        from tensordict import TensorDictBase  # lazily, as the trainer imports TorchRL (loaded before any message)
 
         if isinstance(obj, TensorDictBase):
             return _tensordict, (dict(obj.items()), tuple(obj.batch_size))
