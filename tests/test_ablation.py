@@ -1,0 +1,76 @@
+"""The learned-grasp-parameters ablation (scripts/ablate_learned.py): every row's settings build a run config,
+a row that reads a committed run instead of training it has exactly that run's settings, and the table
+rebuilt from the committed records is the committed table."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents.common import config_from_dict
+from agents.train_cli import build_run_config
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+import ablate_learned as ablate  # noqa: E402
+from test_config import _leaves  # noqa: E402  (a nested dict as dotted key → value)
+
+ROWS = [(recipe, name) for recipe, (_, rows) in ablate.RECIPES.items() for name in rows]
+
+
+def _config(recipe: str, settings, tmp_path: Path):
+    sets = [a for s in settings for a in ("--set", s)]
+    return build_run_config(["--config", recipe, "--seed", "0", *sets, "--no-progress", "--out", str(tmp_path / "r")])
+
+
+@pytest.mark.parametrize("recipe, row", ROWS, ids=[f"{r}:{n}" for r, n in ROWS])
+def test_every_row_builds_and_changes_the_recipe(recipe, row, tmp_path):
+    base = _leaves(_config(recipe, (), tmp_path).to_dict())
+    changed = _leaves(_config(recipe, ablate.RECIPES[recipe][1][row].settings, tmp_path).to_dict())
+    assert base != changed  # a row that changed nothing would be the recipe itself
+
+
+COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r][1][n].committed is not None]
+
+
+@pytest.mark.parametrize("recipe, row", COMMITTED, ids=[f"{r}:{n}" for r, n in COMMITTED])
+def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
+    cfg = _config(recipe, ablate.RECIPES[recipe][1][row].settings, tmp_path)
+    saved = json.loads((ROOT / "results" / ablate.RECIPES[recipe][1][row].committed / "train_seed0" / "config.json")
+                       .read_text())
+    built, recorded = _leaves(cfg.to_dict()), _leaves(config_from_dict(type(cfg), saved).to_dict())
+    # the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
+    # committed results/grasp-ceiling/train-split
+    recorded["prior_data"] = PRIOR_DATA_MOVED.get(recorded["prior_data"], recorded["prior_data"])
+    differ = {k: (built[k], recorded[k]) for k in built if built[k] != recorded[k] and k != "progress"}
+    assert not differ
+
+
+PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
+
+
+def test_the_committed_table_is_rebuilt_from_the_committed_records(tmp_path, capsys):
+    committed = ROOT / "results" / "learned-grasp-parameters" / "ablation"
+    runs = tmp_path / "ablation"
+    shutil.copytree(committed, runs)
+    (runs / "ablation.json").unlink()
+    assert ablate.main(["--recipe", "episode-rlpd", "--stage", "table", "--runs", str(runs)]) == 0
+    new, old = (json.loads((d / "ablation.json").read_text()) for d in (runs, committed))
+    key = lambda r: (r["row"], r["episodes"], round(r["success"], 6), round(r["diff_vs_synergy"]["mean"], 6))
+    assert sorted(key(r) for r in new["rows"]) == sorted(key(r) for r in old["rows"])
+    assert len(new["rows"]) == 5
+    assert "| nothing (the recipe, seed 0) | 36.0 | [30.2, 42.0] | +3.0 [-1.6, +7.6] | | 2,083 |" in capsys.readouterr().out
+
+
+def test_bad_rows_and_repeats_are_refused_in_one_line(capsys):
+    for argv in (["--rows", "no-such-row"], ["--recipe", "episode-rlpd", "--rows", "success-reward"], ["--repeats", "0"]):
+        with pytest.raises(SystemExit) as e:
+            ablate.main([*argv, "--stage", "table"])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err[-1].startswith("ablate_learned.py: error:") or "error:" in err[-1]
