@@ -68,9 +68,12 @@ def test_the_committed_table_is_rebuilt_from_the_committed_records(tmp_path, cap
 
 
 def test_bad_rows_and_repeats_are_refused_in_one_line(capsys):
-    for argv in (["--rows", "no-such-row"], ["--recipe", "episode-rlpd", "--rows", "success-reward"], ["--repeats", "0"]):
+    cases = {("--rows", "no-such-row"): "['no-such-row'] are not rows of episode-rlpd-centred-eq9",
+             ("--recipe", "episode-rlpd", "--rows", "success-reward"): "['success-reward'] are not rows of episode-rlpd",
+             ("--repeats", "0"): "--repeats must be 1..5 (the protocol's repetitions), got 0"}
+    for argv, message in cases.items():
         with pytest.raises(SystemExit) as e:
             ablate.main([*argv, "--stage", "table"])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert err[-1].startswith("ablate_learned.py: error:") or "error:" in err[-1]
+        assert ": error: " in err[-1] and message in err[-1], err[-1]  # argparse: "PROG: error: ..."
