@@ -37,7 +37,7 @@ def lift_test(n_objects: int = 20, command_rad: float = 0.2, finger_reach_m: flo
     wall = time.perf_counter() - t0
     scene.close()
     held = sum(r["held"] for r in rows)
-    return {"held": held, "n": len(rows), "objects": rows, "wall_s": round(wall, 2),
+    return {"held": held, "n": len(rows), "objects": rows, "wall_s": round(wall, 2), "sim_time_s": round(sim, 4),
             "real_time_factor_incl_resets": round(sim / wall, 2)}
 
 

@@ -43,8 +43,6 @@ from agents.recipes import run_jobs  # noqa: E402
 from multifinger import stats  # noqa: E402
 from multifinger.atomic import atomic_write_json  # noqa: E402
 
-RESULTS = ROOT / "results" / "learned-grasp-parameters"
-
 
 @dataclass(frozen=True)
 class Row:
@@ -171,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     removed = {"full-recipe": "nothing (the recipe, seed 0)", **{row: table_rows[row].removed for row in rows}}
     for row in removed:
         eval_folder, train_folder = folders(row)
-        recs = records(eval_folder)
+        recs = recipe_records if row == "full-recipe" else records(eval_folder)
         if not recs:
             continue
         table, keys = stats.success_table(recs), {(r["object_id"], r["repeat"]) for r in recs}

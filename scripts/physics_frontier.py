@@ -66,9 +66,8 @@ def measure(settings: dict, objects: int, lift_objects: int = 20) -> dict:
         records.append(rec)
     task.scene.close()
     sim_s = sum(r["sim_time_s"] for r in records)
-    lift_sim_s = lift["real_time_factor_incl_resets"] * lift["wall_s"]
     return {"settings": settings, "lift_held": lift["held"], "lift_n": lift["n"],
-            "lift_real_time_factor_cpu": round(lift_sim_s / lift_cpu_s, 2),
+            "lift_real_time_factor_cpu": round(lift["sim_time_s"] / lift_cpu_s, 2),
             "episodes": len(records), "success": stats.mean_success(records),
             "failure_reasons": stats.failure_counts(records),
             "episode_real_time_factor_cpu": round(sim_s / sum(cpu), 2),

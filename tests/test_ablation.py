@@ -35,6 +35,9 @@ def test_every_row_builds_and_changes_the_recipe(recipe, row, tmp_path):
     assert base != changed  # a row that changed nothing would be the recipe itself
 
 
+# the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
+# committed results/grasp-ceiling/train-split
+PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
 COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r][1][n].committed is not None]
 
 
@@ -44,14 +47,9 @@ def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
     saved = json.loads((ROOT / "results" / ablate.RECIPES[recipe][1][row].committed / "train_seed0" / "config.json")
                        .read_text())
     built, recorded = _leaves(cfg.to_dict()), _leaves(config_from_dict(type(cfg), saved).to_dict())
-    # the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
-    # committed results/grasp-ceiling/train-split
     recorded["prior_data"] = PRIOR_DATA_MOVED.get(recorded["prior_data"], recorded["prior_data"])
     differ = {k: (built[k], recorded[k]) for k in built if built[k] != recorded[k] and k != "progress"}
     assert not differ
-
-
-PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
 
 
 def test_the_committed_table_is_rebuilt_from_the_committed_records(tmp_path, capsys):
