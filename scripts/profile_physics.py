@@ -86,7 +86,7 @@ def self_times(events: list[dict]) -> dict[str, float]:
     counter) is dropped.
     """
     if len(events) % 2:
-        raise ValueError(f"a trace of begin/end pairs has an even number of events, got {len(events)}")
+        raise ValueError(f"expected an even number of events (begin/end pairs), got {len(events)}")
     spans = []
     for b, e in zip(events[0::2], events[1::2]):
         if (b["ph"], e["ph"]) != ("B", "E") or b["name"] != e["name"]:

@@ -36,7 +36,7 @@ def test_group_shares_sum_the_named_sections():
 
 
 def test_a_trace_that_is_not_begin_end_pairs_is_refused():
-    with pytest.raises(ValueError, match="even number of events, got 3"):
+    with pytest.raises(ValueError, match=r"expected an even number of events \(begin/end pairs\), got 3"):
         profile_physics.self_times(_pair("A", 0, 1) + [{"ph": "B", "ts": 2, "name": "B"}])
     with pytest.raises(ValueError, match="expected a B/E pair"):
         profile_physics.self_times([{"ph": "B", "ts": 0, "name": "A"}, {"ph": "E", "ts": 1, "name": "B"}])
