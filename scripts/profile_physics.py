@@ -76,6 +76,7 @@ GROUPS: dict[str, str] = {
 ROUND_TRIP = ("b3SubmitClientCommandAndWaitStatus", "b3SubmitClientCommand", "b3ProcessServerStatus")
 # the logger's own work (writing the previous log's file lands in the next log): not the episode's
 LOGGING = "CMD_STATE_LOGGING"
+MAX_TIMINGS = 2**20  # Bullet keeps at most this many sections per thread and log and drops the rest
 
 
 def self_times(events: list[dict]) -> dict[str, float]:
@@ -87,6 +88,9 @@ def self_times(events: list[dict]) -> dict[str, float]:
     """
     if len(events) % 2:
         raise ValueError(f"expected an even number of events (begin/end pairs), got {len(events)}")
+    if len(events) // 2 >= MAX_TIMINGS:
+        raise ValueError(f"the log holds {len(events) // 2} sections, Bullet's limit: it dropped some and "
+                         "would bias the shares; log fewer steps at a time")
     spans = []
     for b, e in zip(events[0::2], events[1::2]):
         if (b["ph"], e["ph"]) != ("B", "E") or b["name"] != e["name"]:
@@ -112,6 +116,8 @@ def group_shares(selfs: dict[str, float]) -> dict[str, float]:
     work left out)."""
     selfs = {name: t for name, t in selfs.items() if name != LOGGING}
     total = sum(selfs.values())
+    if total <= 0:
+        raise ValueError("no timed sections: Bullet wrote no timings")
     groups: dict[str, float] = {}
     for name, t in selfs.items():
         g = "client round trips" if name in ROUND_TRIP else GROUPS.get(name, "other")
@@ -170,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         run_episodes(task, policy, entries[:1])  # warm-up: planner start-up, first loads
 
         # one log per episode (Bullet keeps at most 2^20 timings per log, about five episodes' worth), each
-        # with its own clock: self times are taken per log, then summed
+        # in its own file: self times are taken per file, then summed
         selfs: dict[str, float] = {}
         traced_cpu_s = 0.0
         with tempfile.TemporaryDirectory() as tmp:

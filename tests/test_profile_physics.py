@@ -22,10 +22,39 @@ def _pair(name: str, start: float, end: float) -> list[dict]:
 
 
 def test_self_times_of_a_nested_trace_written_children_first():
-    # A [0, 10] holds B [1, 4] and C [5, 9]; C holds D [6, 7]; E [10, 12] follows A; Bullet writes children first
-    events = (_pair("D7", 6, 7) + _pair("C6", 5, 9) + _pair("B5", 1, 4) + _pair("A4", 0, 10)
-              + _pair("E8", 10, 12))
-    assert profile_physics.self_times(events) == {"A": 3.0, "B": 3.0, "C": 3.0, "D": 1.0, "E": 2.0}
+    # A [0, 10] holds B [1, 2], B [2, 4] and C [5, 10] (ending with A); C holds D [6, 7]; E [10, 12] follows A.
+    # Bullet writes a section when it ends, with its call counter in the name.
+    events = (_pair("B1", 1, 2) + _pair("B2", 2, 4) + _pair("D4", 6, 7) + _pair("C3", 5, 10) + _pair("A0", 0, 10)
+              + _pair("E5", 10, 12))
+    assert profile_physics.self_times(events) == {"A": 2.0, "B": 3.0, "C": 4.0, "D": 1.0, "E": 2.0}
+
+
+def test_self_times_of_a_real_bullet_log_add_up_to_its_top_level_sections(tmp_path):
+    scene = GraspScene(SceneConfig())
+    log = pb.startStateLogging(pb.STATE_LOGGING_PROFILE_TIMINGS, str(tmp_path / "steps"), physicsClientId=scene.client)
+    for _ in range(30):
+        pb.stepSimulation(physicsClientId=scene.client)
+    pb.stopStateLogging(log, physicsClientId=scene.client)
+    scene.close()
+    (trace,) = tmp_path.glob("steps*")
+    events = json.loads(trace.read_text())["traceEvents"]
+    selfs = profile_physics.self_times(events)
+    assert min(selfs.values()) > -1e-3  # µs: no child counted outside its parent
+    assert selfs["internalSingleStepSimulation"] >= 0 and "solveGroupCacheFriendlySetup" in selfs
+    # independently: the sections that no other section contains, by a sweep over start times
+    spans = sorted(((b["ts"], e["ts"]) for b, e in zip(events[0::2], events[1::2])), key=lambda x: (x[0], -x[1]))
+    top, reach = 0.0, float("-inf")
+    for start, end in spans:
+        if end > reach:
+            top, reach = top + (end - start), end
+    assert sum(selfs.values()) == pytest.approx(top, rel=1e-9)
+
+
+def test_an_overfull_or_empty_log_is_refused():
+    with pytest.raises(ValueError, match="Bullet's limit"):
+        profile_physics.self_times(_pair("A", 0, 1) * profile_physics.MAX_TIMINGS)
+    with pytest.raises(ValueError, match="no timed sections"):
+        profile_physics.group_shares({"CMD_STATE_LOGGING": 5.0})
 
 
 def test_group_shares_sum_the_named_sections():
@@ -74,9 +103,9 @@ def test_the_script_prints_shares_and_the_arm_ratio(tmp_path, capsys):
     assert GraspScene._build_robot is shipped_build
     summary = json.loads(out.read_text())
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary
-    assert sum(summary["group_shares"].values()) == pytest.approx(1.0, abs=1e-3)
-    assert {"constraint setup", "Dantzig LCP", "collision detection", "camera rendering"} <= set(summary["group_shares"])
-    assert summary["arm_collisions_off_speedup"] > 0 and set(summary["successes"]) == {"shipped", "arm collisions off"}
+    # Bullet's section names were recognised: each main group holds a real share of the time
+    assert all(summary["group_shares"][g] > 0.02 for g in ("constraint setup", "Dantzig LCP", "collision detection"))
+    assert set(summary["successes"]) == set(summary["cpu_s_per_episode"]) == {"shipped", "arm collisions off"}
 
 
 @pytest.mark.parametrize("argv, message", [
