@@ -52,17 +52,23 @@ def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
     assert not differ
 
 
-def test_the_committed_table_is_rebuilt_from_the_committed_records(tmp_path, capsys):
-    committed = ROOT / "results" / "learned-grasp-parameters" / "ablation"
-    runs = tmp_path / "ablation"
+@pytest.mark.parametrize("recipe, folder, rows, line", [
+    ("episode-rlpd", "ablation", 5,
+     "| nothing (the recipe, seed 0) | 36.0 | [30.2, 42.0] | +3.0 [-1.6, +7.6] | | 2,083 |"),
+    ("episode-rlpd-centred-eq9", "ablation-centred-eq9", 6,
+     "| prior data (online data only, same budget) | 39.0 | [33.4, 44.6] | +6.0 [+1.0, +11.0] | -4.0 [-9.0, +1.0] | 1,428 |"),
+])
+def test_the_committed_table_is_rebuilt_from_the_committed_records(recipe, folder, rows, line, tmp_path, capsys):
+    committed = ROOT / "results" / "learned-grasp-parameters" / folder
+    runs = tmp_path / folder
     shutil.copytree(committed, runs)
     (runs / "ablation.json").unlink()
-    assert ablate.main(["--recipe", "episode-rlpd", "--stage", "table", "--runs", str(runs)]) == 0
+    assert ablate.main(["--recipe", recipe, "--stage", "table", "--runs", str(runs)]) == 0
     new, old = (json.loads((d / "ablation.json").read_text()) for d in (runs, committed))
     key = lambda r: (r["row"], r["episodes"], round(r["success"], 6), round(r["diff_vs_synergy"]["mean"], 6))
     assert sorted(key(r) for r in new["rows"]) == sorted(key(r) for r in old["rows"])
-    assert len(new["rows"]) == 5
-    assert "| nothing (the recipe, seed 0) | 36.0 | [30.2, 42.0] | +3.0 [-1.6, +7.6] | | 2,083 |" in capsys.readouterr().out
+    assert len(new["rows"]) == rows
+    assert line in capsys.readouterr().out
 
 
 def test_bad_rows_and_repeats_are_refused_in_one_line(capsys):
