@@ -22,6 +22,7 @@ The last line is one JSON object with the group shares and the arm ratio.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import re
 import statistics
@@ -130,9 +131,9 @@ class ArmCollisions:
 
     def __init__(self) -> None:
         self.off = False
-        self._build = scene_module.GraspScene._build_robot
 
     def __enter__(self) -> "ArmCollisions":
+        self._build = scene_module.GraspScene._build_robot
         switch = self
 
         def build_robot(scene) -> None:
@@ -177,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
 
         # one log per episode (Bullet keeps at most 2^20 timings per log, about five episodes' worth), each
         # in its own file: self times are taken per file, then summed
-        selfs: dict[str, float] = {}
+        selfs: collections.Counter[str] = collections.Counter()
         traced_cpu_s = 0.0
         with tempfile.TemporaryDirectory() as tmp:
             for k, entry in enumerate(entries):
@@ -186,9 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                 seconds, _ = run_episodes(task, policy, [entry])
                 pb.stopStateLogging(log, physicsClientId=task.scene.client)
                 traced_cpu_s += seconds
-                for f in sorted(Path(tmp).glob(f"episode{k}_*")):
-                    for name, t in self_times(json.loads(f.read_text())["traceEvents"]).items():
-                        selfs[name] = selfs.get(name, 0.0) + t
+                for f in Path(tmp).glob(f"episode{k}_*"):
+                    selfs.update(self_times(json.loads(f.read_text())["traceEvents"]))
         shares = group_shares(selfs)
 
         cpu = {"shipped": [], "arm collisions off": []}
@@ -202,8 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         task.scene.close()
     median = {m: statistics.median(v) for m, v in cpu.items()}
 
-    print(f"Bullet's timings over {a.objects} episodes (the logging slowed them: {traced_cpu_s:.1f} CPU s "
-          f"traced, {median['shipped']:.1f} CPU s untraced)\n")
+    print(f"Bullet's timings over {a.objects} episodes ({traced_cpu_s:.1f} CPU s with the logging, "
+          f"{median['shipped']:.1f} without)\n")
     print("| group | share of traced time |\n|---|---|")
     for g, s in shares.items():
         print(f"| {g} | {100 * s:.1f} % |")
