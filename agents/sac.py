@@ -47,6 +47,8 @@ class SACConfig(TrainConfig):
     actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
     #                              first update on); 0 = SB2's behaviour. With residual actions the actor then starts
     #                              following a critic that has seen the synergy's neighbourhood, not a random one
+    loss: str = "torchrl"  # ours: "torchrl" = TorchRL's SACLoss (twin Q) or REDQLoss (an ensemble); "fused" = the
+    #                        same losses on a batched critic ensemble (agents/ensemble.py), about 2× faster a step
     noise_correlation: float = 0.0  # ours: 0 = SAC's independent sample each step; ρ in (0, 1) = the policy's
     #                                 Gaussian noise follows an AR(1) process within an episode, ε_t = ρ ε_{t-1} +
     #                                 √(1-ρ²) ξ_t (unit variance, like Ornstein-Uhlenbeck noise), so that exploring
@@ -54,6 +56,11 @@ class SACConfig(TrainConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.loss not in ("torchrl", "fused"):
+            raise ValueError(f"loss must be 'torchrl' or 'fused', got {self.loss!r}")
+        if self.loss == "fused" and self.compile:
+            raise ValueError("compile=true compiles TorchRL's losses; loss 'fused' is not compiled: set compile=false "
+                             "or loss=torchrl")
         if not 0.0 <= self.noise_correlation < 1.0:
             raise ValueError(f"noise_correlation must lie in [0, 1), got {self.noise_correlation}")
         if self.noise_correlation and self.env_workers > 1:
@@ -89,7 +96,7 @@ def init_actor_output(body: torch.nn.Module, act_dim: int, log_std: float) -> No
 
 def make_actor_critic(cfg: SACConfig, env):
     """A TanhNormal ``ProbabilisticActor``, its body (obs → (loc, scale)) and one Q ``ValueOperator`` (SACLoss
-    makes the twin)."""
+    makes the twin; None with ``loss: fused``, whose critics are built with the loss)."""
     from torchrl.modules import ValueOperator
 
     obs_dim = env.observation_spec["observation"].shape[-1]
@@ -98,8 +105,8 @@ def make_actor_critic(cfg: SACConfig, env):
     if cfg.actor_init_log_std is not None:
         init_actor_output(body, act_dim, cfg.actor_init_log_std)
     actor = tanh_normal_actor(body, "observation", "action", env.action_spec)
-    qvalue = ValueOperator(QNet(obs_dim, act_dim, cfg.hidden, cfg.layer_norm, cfg.kt_scale),
-                           in_keys=["observation", "action"])
+    qvalue = None if cfg.loss == "fused" else ValueOperator(QNet(obs_dim, act_dim, cfg.hidden, cfg.layer_norm,
+                                                                 cfg.kt_scale), in_keys=["observation", "action"])
     return actor, body, qvalue
 
 
@@ -133,14 +140,19 @@ class SAC(Algorithm):
         self.build_env = functools.partial(env_factory or make_env, cfg, object_ids=object_ids)
         self.env, self.raw_env = self.build_env(cfg.seed)
         self.actor, self.body, qvalue = make_actor_critic(cfg, self.env)
-        self.loss_module, updater, self.optimisers = sac_loss(cfg, self.actor, qvalue, self.env.action_spec,
-                                                               num_critics=cfg.num_critics)
+        obs_dim, act_dim = self.env.observation_spec["observation"].shape[-1], self.env.action_spec.shape[-1]
+        if cfg.loss == "fused":
+            from agents.ensemble import fused_sac_loss
+
+            self.loss_module, updater, self.optimisers = fused_sac_loss(cfg, self.body, obs_dim, act_dim)
+        else:
+            self.loss_module, updater, self.optimisers = sac_loss(cfg, self.actor, qvalue, self.env.action_spec,
+                                                                   num_critics=cfg.num_critics)
         self.target_updaters = [updater]
         self.prior = None if cfg.prior_data is None else load_prior_for(cfg, self.env)
         self.prior_ratio = cfg.prior_ratio
         self._noise = None  # the AR(1) exploration noise of the episode in progress (noise_correlation > 0)
-        self.meta = {"algo": "sac", "obs_dim": self.env.observation_spec["observation"].shape[-1],
-                     "act_dim": self.env.action_spec.shape[-1], "hidden": list(cfg.hidden),
+        self.meta = {"algo": "sac", "obs_dim": obs_dim, "act_dim": act_dim, "hidden": list(cfg.hidden),
                      "layer_norm": cfg.layer_norm, "kt_scale": cfg.kt_scale}
 
     @staticmethod
@@ -214,17 +226,19 @@ def critics_of(data: dict, path: str | Path) -> list[torch.nn.Module]:
     """The critic ensemble of an already loaded SAC checkpoint ``data`` (read from ``path``), in eval mode."""
     from agents.common import CheckpointError
 
-    prefix = "qvalue_network_params.module."
-    stacked = {k[len(prefix):]: v for k, v in data.get("loss", {}).items() if k.startswith(prefix)}
+    stacked = {}
+    for prefix in ("qvalue_network_params.module.", "critics."):  # TorchRL's loss, the fused one (loss: fused)
+        stacked = stacked or {k[len(prefix):]: v for k, v in data.get("loss", {}).items() if k.startswith(prefix)}
     if not stacked:
         raise CheckpointError(f"checkpoint {path} holds no critics (an actor-only file); the critics' choice "
                               "needs a training checkpoint (final.pt or checkpoint.pt)")
     m = data["meta"]
-    n = next(iter(stacked.values())).shape[0]
+    shared = {k: stacked.pop(k) for k in list(stacked) if k.startswith("obs_scale.") and stacked[k].ndim == 1}
+    n = next(iter(stacked.values())).shape[0]  # the fused ensemble keeps one unit scaling for all its members
     nets = []
     for i in range(n):
         q = QNet(m["obs_dim"], m["act_dim"], tuple(m["hidden"]), m["layer_norm"], m.get("kt_scale", 1.0))
-        load_state_checked(q, {k: v[i] for k, v in stacked.items()}, f"critic {i}", path)
+        load_state_checked(q, {**{k: v[i] for k, v in stacked.items()}, **shared}, f"critic {i}", path)
         nets.append(q.eval())
     return nets
 

@@ -1,7 +1,7 @@
 """Training throughput: env steps per second of a recipe with 0, 1 and 2 env workers, and of Stable-Baselines3's SAC.
 
-    python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3] [--compile]
-    python scripts/bench_training.py --updates 500 [--sb3] [--compile]   # the learner alone: ms per gradient step
+    python scripts/bench_training.py [--config paper-sac] [--steps 1000] [--workers 0 1 2] [--repeats 3] [--sb3] [--compile] [--fused]
+    python scripts/bench_training.py --updates 500 [--sb3] [--compile] [--fused]   # the learner alone: ms per gradient step
 
 Each setting trains the recipe (``multifinger train --config C --steps N --set env_workers=K``) into a fresh
 temporary folder, the settings taking turns so that a change of machine load spreads over all of them; the
@@ -10,7 +10,8 @@ figure is the trainer's own steps per second (its wall-clock counts the env work
 the same Gymnasium env with the recipe's settings: the same episodes' mode, network sizes, buffer, batch,
 learning rate, start and entropy coefficient, one torch thread; with 2 in ``--workers`` also with two envs in
 SB3's ``SubprocVecEnv`` (one gradient step per transition).  SB3's time counts the start of its envs, as ours
-counts the start of the env workers.  ``--compile`` times each of our settings also with ``compile=true``; its
+counts the start of the env workers.  ``--fused`` times each of our settings also with ``loss=fused`` (the batched critic ensemble of
+agents/ensemble.py).  ``--compile`` times each of our settings also with ``compile=true``; its
 wall-clock counts the compilation, which the first process on a machine pays in full and later ones mostly
 read from torch's on-disk cache.  The table gives each setting's median and its ratio to the in-process run;
 the last line is one JSON object.
@@ -132,10 +133,12 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sb3", action="store_true", help="also time Stable-Baselines3's SAC")
     p.add_argument("--compile", action="store_true", help="time each of our settings also with compile=true")
+    p.add_argument("--fused", action="store_true", help="time each of our settings also with loss=fused")
     p.add_argument("--updates", type=int, default=0, metavar="N",
                    help="time N gradient steps of the learner alone instead (ours; SB3's too with --sb3)")
     a = p.parse_args()
-    variants = {"ours": []} | ({"ours compiled": ["--set", "compile=true"]} if a.compile else {})
+    variants = {"ours": []} | ({"ours compiled": ["--set", "compile=true"]} if a.compile else {}) | (
+        {"ours fused": ["--set", "loss=fused"]} if a.fused else {})
     if a.updates:
         times = {k: [] for k in [*variants, *(["SB3"] if a.sb3 else [])]}
         for r in range(a.repeats):

@@ -2,8 +2,10 @@
 
 Prints the growth of the C heap in use (glibc ``mallinfo2``: bytes allocated and not freed, whatever the
 kernel does with the pages) and of resident memory over ``--cycles`` cycles (after 20 warm-up cycles that
-fill the mesh caches), with the scene's Dantzig LCP solver (the project's setting) and with Bullet's default
-iterative solver, so that a leak can be attributed to the solver or ruled out:
+fill the mesh caches), with the scene's Dantzig LCP solver (the project's setting), with projected
+Gauss-Seidel on the same LCP and with Bullet's default iterative solver, so that a leak can be attributed to
+the solver or ruled out.  For each solver it also prints what the finger model needs of it (docs/physics.md):
+the largest error of a free finger's bend joints 1 s after a 0.2 rad command (Dantzig: < 0.01 rad).
 
     python scripts/probe_memory.py --cycles 200
 """
@@ -16,6 +18,7 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
+from typing import Callable
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -23,9 +26,13 @@ import pybullet as pb  # noqa: E402
 
 from multifinger import objects  # noqa: E402
 from multifinger.config import SceneConfig  # noqa: E402
-from multifinger.scene import GraspScene  # noqa: E402
+from multifinger.scene import GraspScene, _quiet_native_stdout  # noqa: E402
 
 WARMUP = 20
+# solver -> Bullet's constraintSolverType (None: Bullet's default, which the scene gets with dantzig_solver=false)
+SOLVERS = {"Dantzig LCP (the scene's setting)": pb.CONSTRAINT_SOLVER_LCP_DANTZIG,
+           "projected Gauss-Seidel LCP": pb.CONSTRAINT_SOLVER_LCP_PGS,
+           "Bullet's default iterative solver": None}
 
 
 def rss_mb() -> float:
@@ -47,14 +54,28 @@ def heap_mb() -> float:
     return (m.uordblks + m.hblkhd) / 2**20
 
 
-def growth_mb(dantzig: bool, cycles: int) -> tuple[float, float]:
-    """Growth of (C heap in use, resident memory) over ``cycles`` rebuild-load-step cycles on 10 test objects."""
+def _scene(solver: int | None) -> tuple[GraspScene, Callable[[], None]]:
+    """A scene and the call that gives its world ``solver`` after each rebuild."""
     cfg = SceneConfig()
-    cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, dantzig_solver=dantzig))
-    scene, entries = GraspScene(cfg), objects.load_split("test")[:10]
+    cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, dantzig_solver=solver is not None))
+    scene = GraspScene(cfg)
+
+    def set_solver() -> None:
+        if solver not in (None, pb.CONSTRAINT_SOLVER_LCP_DANTZIG):  # the scene set Dantzig; replace it
+            with _quiet_native_stdout():
+                pb.setPhysicsEngineParameter(constraintSolverType=solver, physicsClientId=scene.client)
+
+    return scene, set_solver
+
+
+def growth_mb(solver: int | None, cycles: int) -> tuple[float, float]:
+    """Growth of (C heap in use, resident memory) over ``cycles`` rebuild-load-step cycles on 10 test objects."""
+    scene, set_solver = _scene(solver)
+    entries = objects.load_split("test")[:10]
 
     def cycle(i: int) -> None:
         scene._build_world()
+        set_solver()
         objects.load_object(scene.client, entries[i % 10], [0.4, -0.1, 0.03], [0, 0, 0, 1])
         for _ in range(100):
             pb.stepSimulation(physicsClientId=scene.client)
@@ -69,16 +90,30 @@ def growth_mb(dantzig: bool, cycles: int) -> tuple[float, float]:
     return out
 
 
+def free_finger_error_rad(solver: int | None, command_rad: float = 0.2) -> float:
+    """The largest |bend − command| of the four fingers' bend joints 1 s after ``command_rad``, the wrist at the
+    capture pose (no contact)."""
+    scene, set_solver = _scene(solver)
+    scene.reset(300, seed=0)
+    set_solver()
+    scene.command_fingers([command_rad] * 4)
+    scene.step(int(round(1.0 / scene.dt)))
+    bend, _ = scene.gripper.joint_angles()
+    scene.close()
+    return float(abs(bend - command_rad).max())
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cycles", type=int, default=200, help="cycles measured after the warm-up")
     args = p.parse_args(argv)
     if args.cycles < 1:
         p.error(f"--cycles must be >= 1, got {args.cycles}")
-    for name, dantzig in (("Dantzig LCP (the scene's setting)", True), ("Bullet's default iterative solver", False)):
-        heap, rss = growth_mb(dantzig, args.cycles)
+    for name, solver in SOLVERS.items():
+        heap, rss = growth_mb(solver, args.cycles)
         print(f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
-              f"resident {rss:+7.2f} MB over {args.cycles} cycles", flush=True)
+              f"resident {rss:+7.2f} MB over {args.cycles} cycles; free finger off its 0.2 rad command by "
+              f"{free_finger_error_rad(solver):.3f} rad after 1 s", flush=True)
     return 0
 
 

@@ -1,0 +1,241 @@
+"""The SAC and REDQ losses on a batched critic ensemble: ``loss: fused`` of a single-agent SAC run.
+
+TorchRL's ``SACLoss`` and ``REDQLoss`` (``loss: torchrl``, the default) evaluate the critic ensemble through
+``vmap`` over a TensorDict of stacked parameters, and build a distribution and several TensorDicts in every
+step.  On the paper's small networks that bookkeeping costs more than the arithmetic
+(docs/results/scene-speed.md).  Here the ensemble's weights are stacked tensors — one ``[n, out, in]`` matrix per
+layer — and every critic is evaluated by one batched matrix product per layer; the squashed Gaussian is sampled
+and scored directly.
+
+The losses are those of TorchRL's modules, term for term, so that ``loss: fused`` changes a run's speed and not
+its algorithm (``tests/test_ensemble.py`` feeds both the same parameters, batch and random stream and compares
+the losses and gradients):
+
+* **twin Q (``num_critics`` = 2), TorchRL's SACLoss v2**: ``y = r + γ (1 − terminated) min_i [Q̄_i(s', a') −
+  α log π(a'|s')]``, ``a' ~ π(·|s')``; critics' loss ``Σ_i (Q_i(s, a) − y)²`` averaged over the batch; actor's
+  ``α log π(ã|s) − min_i Q_i(s, ã)`` with the critics held fixed; α's ``−log α (log π(ã|s) + H̄)``.  The noise of
+  a' is drawn before that of ã.
+* **an ensemble (``num_critics`` > 2), TorchRL's REDQLoss**: a random pair of target critics (``randperm``,
+  drawn first) gives the minimum in y; the critics' loss and the actor's are averaged over every critic and the
+  batch; ã and a' are drawn together (``[2, batch]``); α's loss is ``−α (log π + H̄)`` averaged over both
+  samples, with α clamped to [1e-8, 1e8].
+
+α = exp(log α) enters the critics' and the actor's losses as a constant, as in TorchRL.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from agents.common import ObsScale, kt_scale_vector
+
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+_LOG2 = math.log(2.0)
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` independent ``nn.Linear(in, out)`` layers as one ``[n, out, in]`` weight: ``[n, B, in] → [n, B, out]``."""
+
+    def __init__(self, n: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(n, out_features, in_features))
+        self.bias = nn.Parameter(torch.empty(n, out_features))
+        for i in range(n):  # each member initialised as nn.Linear initialises itself
+            layer = nn.Linear(in_features, out_features)
+            with torch.no_grad():
+                self.weight[i].copy_(layer.weight)
+                self.bias[i].copy_(layer.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x @ Wᵢᵀ + bᵢ`` for every member i at once."""
+        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
+
+
+class EnsembleLayerNorm(nn.Module):
+    """``n`` independent ``nn.LayerNorm(h)`` (their own gains and biases) over ``[n, B, h]``."""
+
+    def __init__(self, n: int, h: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(n, h))
+        self.bias = nn.Parameter(torch.zeros(n, h))
+        self.h = h
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalise each row, then each member's affine map."""
+        return torch.addcmul(self.bias.unsqueeze(1), F.layer_norm(x, (self.h,)), self.weight.unsqueeze(1))
+
+
+class CriticEnsemble(nn.Module):
+    """``n`` critics Q_i(s, a), each the :class:`agents.common.QNet` of the same sizes, evaluated together.
+
+    The layers' indices in ``net`` are those of ``QNet.net``, and each parameter is the members' ones stacked on
+    a first dimension, so ``state_dict()`` holds the same names and shapes as TorchRL's stacked critics
+    (:func:`agents.sac.critics_of` reads either).
+    """
+
+    def __init__(self, n: int, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), layer_norm: bool = True,
+                 kt_scale: float = 1.0) -> None:
+        super().__init__()
+        self.n = n
+        self.obs_scale = ObsScale(kt_scale_vector(obs_dim, kt_scale)) if kt_scale != 1.0 else None
+        layers: list[nn.Module] = []
+        d = obs_dim + act_dim
+        for h in hidden:
+            layers.append(EnsembleLinear(n, d, h))
+            if layer_norm:
+                layers.append(EnsembleLayerNorm(n, h))
+            layers.append(nn.ReLU())
+            d = h
+        layers.append(EnsembleLinear(n, d, 1))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Every member's Q on the same batch: ``[B, ·] → [n, B]``."""
+        if self.obs_scale is not None:
+            obs = self.obs_scale(obs)
+        x = torch.cat([obs, action], dim=-1)
+        return self.net(x.unsqueeze(0).expand(self.n, *x.shape)).squeeze(-1)
+
+    def with_params(self, params: dict[str, torch.Tensor], obs: torch.Tensor, action: torch.Tensor,
+                    idx: torch.Tensor | None = None) -> torch.Tensor:
+        """The members ``idx`` (all if None) evaluated with the stacked tensors ``params`` (by this module's
+        parameter names: the targets', or detached copies): ``[len(idx), B]``."""
+        if idx is not None:
+            params = {k: v[idx] for k, v in params.items()}
+        if self.obs_scale is not None:
+            obs = self.obs_scale(obs)
+        x = torch.cat([obs, action], dim=-1)
+        x = x.unsqueeze(0).expand(self.n if idx is None else len(idx), *x.shape)
+        for i, layer in enumerate(self.net):
+            if isinstance(layer, EnsembleLinear):
+                x = torch.baddbmm(params[f"net.{i}.bias"].unsqueeze(1), x, params[f"net.{i}.weight"].transpose(1, 2))
+            elif isinstance(layer, EnsembleLayerNorm):
+                x = torch.addcmul(params[f"net.{i}.bias"].unsqueeze(1), F.layer_norm(x, (layer.h,)),
+                                  params[f"net.{i}.weight"].unsqueeze(1))
+            else:
+                x = layer(x)
+        return x.squeeze(-1)
+
+
+def squashed_gaussian(loc: torch.Tensor, scale: torch.Tensor, eps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The action ``tanh(loc + scale·eps)`` on [-1, 1] and its log density (summed over the action's dimensions):
+    the Gaussian's log density of the pre-image minus log |d tanh/du| = 2 (log 2 − u − softplus(−2u))."""
+    u = loc + scale * eps
+    log_prob = (-(eps * eps) / 2 - scale.log() - _LOG_SQRT_2PI).sum(-1)
+    log_prob = log_prob - (2.0 * (_LOG2 - u - F.softplus(-2.0 * u))).sum(-1)
+    return torch.tanh(u), log_prob
+
+
+class FusedSACLoss(nn.Module):
+    """SAC's losses (twin Q) or REDQ's (more critics) on a :class:`CriticEnsemble`; see the module's docstring.
+
+    ``actor`` maps observations to ``(loc, scale)`` (:func:`agents.common.actor_body`).  ``forward(batch)`` takes
+    the trainer's TensorDict of transitions and returns a dict with TorchRL's keys (``loss_actor``,
+    ``loss_qvalue``, ``loss_alpha``, ``alpha``, ``entropy``).
+    """
+
+    def __init__(self, actor: nn.Module, critics: CriticEnsemble, gamma: float, alpha_init: float,
+                 target_entropy: float, alpha_range: tuple[float, float] = (1e-8, 1e8)) -> None:
+        """``alpha_range``: REDQLoss's bounds of α (``min_alpha``, ``max_alpha``); SACLoss has none."""
+        super().__init__()
+        self.actor = actor
+        self.critics = critics
+        for k, v in critics.named_parameters():  # the target critics: buffers, saved with the loss's state
+            self.register_buffer(self._target_name(k), v.detach().clone())
+        # name -> tensor, looked up once: loading a state copies into these same tensors
+        self._online = dict(critics.named_parameters())
+        self._target = {k: getattr(self, self._target_name(k)) for k in self._online}
+        self.log_alpha = nn.Parameter(torch.tensor(math.log(alpha_init)))
+        self.gamma = float(gamma)
+        self.target_entropy = float(target_entropy)
+        self.log_alpha_range = (math.log(alpha_range[0]), math.log(alpha_range[1]))
+
+    @staticmethod
+    def _target_name(param: str) -> str:
+        return "target_" + param.replace(".", "_")
+
+    def target_params(self) -> dict[str, torch.Tensor]:
+        """The target critics' stacked tensors by their online parameters' names."""
+        return self._target
+
+    def forward(self, batch) -> dict[str, torch.Tensor]:
+        """The three losses and the statistics on one batch."""
+        obs, action = batch["observation"], batch["action"]
+        next_obs = batch["next", "observation"]
+        reward = batch["next", "reward"].squeeze(-1)
+        not_terminated = (~batch["next", "terminated"].squeeze(-1)).to(reward.dtype)
+        n = self.critics.n
+        if n == 2:
+            log_alpha = self.log_alpha
+        else:  # REDQLoss: α clamped to its range in value, the gradient passing straight through
+            with torch.no_grad():
+                shift = self.log_alpha.clamp(*self.log_alpha_range) - self.log_alpha
+            log_alpha = self.log_alpha + shift
+        alpha = log_alpha.detach().exp()
+        if n == 2:  # SACLoss: the target's sample first, then the actor's
+            pair = None  # both
+            loc_next, scale_next = self.actor(next_obs)
+            eps_next = torch.randn_like(loc_next)
+            loc, scale = self.actor(obs)
+            eps = torch.randn_like(loc)
+        else:  # REDQLoss: the random pair first, then both samples in one draw
+            pair = torch.randperm(n)[:2].sort()[0]
+            stacked_loc, stacked_scale = self.actor(torch.stack([obs, next_obs]))
+            draw = torch.randn_like(stacked_loc)
+            loc, loc_next = stacked_loc.unbind(0)
+            scale, scale_next = stacked_scale.unbind(0)
+            eps, eps_next = draw.unbind(0)
+        with torch.no_grad():
+            next_action, next_log_prob = squashed_gaussian(loc_next.detach(), scale_next.detach(), eps_next)
+            next_q = self.critics.with_params(self.target_params(), next_obs, next_action, pair)
+            target = reward + self.gamma * not_terminated * (next_q - alpha * next_log_prob).min(0)[0]
+        q = self.critics(obs, action)
+        new_action, log_prob = squashed_gaussian(loc, scale, eps)
+        fixed = {k: v.detach() for k, v in self._online.items()}
+        q_new = self.critics.with_params(fixed, obs, new_action)
+        if n == 2:
+            loss_q = (q - target).pow(2).sum(0).mean()
+            loss_actor = (alpha * log_prob - q_new.min(0)[0]).mean()
+            lp_alpha = log_prob.detach()
+        else:
+            loss_q = (q - target).pow(2).mean()
+            loss_actor = (alpha * log_prob - q_new).mean()
+            lp_alpha = torch.stack([log_prob.detach(), next_log_prob])
+        coefficient = log_alpha if n == 2 else log_alpha.exp()  # SACLoss: log α; REDQLoss: α
+        loss_alpha = (-coefficient * (lp_alpha + self.target_entropy)).mean()
+        return {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha, "alpha": alpha,
+                "entropy": -lp_alpha.mean()}
+
+    @torch.no_grad()
+    def soft_update(self, tau: float) -> None:
+        """Target ← target + τ (online − target), every tensor in one call."""
+        torch._foreach_lerp_(list(self._target.values()), [v.detach() for v in self._online.values()], tau)
+
+
+class SoftUpdater:
+    """The ``step()`` the trainer calls after a gradient step (TorchRL's ``SoftUpdate`` for the fused loss)."""
+
+    def __init__(self, loss: FusedSACLoss, tau: float) -> None:
+        self.loss, self.tau = loss, float(tau)
+
+    def step(self) -> None:
+        """One soft update of the target critics."""
+        self.loss.soft_update(self.tau)
+
+
+def fused_sac_loss(cfg, actor: nn.Module, obs_dim: int, act_dim: int):
+    """The fused counterpart of :func:`agents.common.sac_loss`: ``cfg.num_critics`` critics of ``cfg.hidden``,
+    the actor ``actor`` (obs → (loc, scale)), α from ``cfg.alpha_init``, the target entropy ``cfg.target_entropy``
+    (None: −dim A), and three Adams with TorchRL's layout.  Returns ``(loss, updater, optimisers)``."""
+    critics = CriticEnsemble(cfg.num_critics, obs_dim, act_dim, cfg.hidden, cfg.layer_norm, cfg.kt_scale)
+    target_entropy = -float(act_dim) if cfg.target_entropy is None else cfg.target_entropy
+    loss = FusedSACLoss(actor, critics, cfg.gamma, cfg.alpha_init, target_entropy)
+    optim = {"actor": torch.optim.Adam(list(actor.parameters()), lr=cfg.lr),
+             "critic": torch.optim.Adam(list(critics.parameters()), lr=cfg.lr),
+             "alpha": torch.optim.Adam([loss.log_alpha], lr=cfg.lr)}
+    return loss, SoftUpdater(loss, cfg.tau), optim
