@@ -55,7 +55,7 @@ def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
 @pytest.mark.parametrize("recipe, folder, rows, line", [
     ("episode-rlpd", "ablation", 5,
      "| nothing (the recipe, seed 0) | 36.0 | [30.2, 42.0] | +3.0 [-1.6, +7.6] | | 2,083 |"),
-    ("episode-rlpd-centred-eq9", "ablation-centred-eq9", 6,
+    ("episode-rlpd-centred-eq9", "ablation-centred-eq9", 8,
      "| prior data (online data only, same budget) | 39.0 | [33.4, 44.6] | +6.0 [+1.0, +11.0] | -4.0 [-9.0, +1.0] | 1,428 |"),
 ])
 def test_the_committed_table_is_rebuilt_from_the_committed_records(recipe, folder, rows, line, tmp_path, capsys):
