@@ -169,27 +169,26 @@ class FusedSACLoss(nn.Module):
         next_obs = batch["next", "observation"]
         reward = batch["next", "reward"].squeeze(-1)
         not_terminated = (~batch["next", "terminated"].squeeze(-1)).to(reward.dtype)
-        n = self.critics.n
-        if n == 2:
-            log_alpha = self.log_alpha
-        else:  # REDQLoss: α clamped to its range in value, the gradient passing straight through
+        redq = self.critics.n > 2  # REDQLoss's terms; SACLoss's (twin Q) otherwise
+        log_alpha = self.log_alpha
+        if redq:  # α clamped to its range in value, the gradient passing straight through
             with torch.no_grad():
-                shift = self.log_alpha.clamp(*self.log_alpha_range) - self.log_alpha
-            log_alpha = self.log_alpha + shift
+                shift = log_alpha.clamp(*self.log_alpha_range) - log_alpha
+            log_alpha = log_alpha + shift
         alpha = log_alpha.detach().exp()
-        if n == 2:  # SACLoss: the target's sample first, then the actor's
-            pair = None  # both
-            loc_next, scale_next = self.actor(next_obs)
-            eps_next = torch.randn_like(loc_next)
-            loc, scale = self.actor(obs)
-            eps = torch.randn_like(loc)
-        else:  # REDQLoss: the random pair first, then both samples in one draw
-            pair = torch.randperm(n)[:2].sort()[0]
+        if redq:  # the random pair of target critics first, then both samples in one draw
+            pair = torch.randperm(self.critics.n)[:2].sort()[0]
             stacked_loc, stacked_scale = self.actor(torch.stack([obs, next_obs]))
             draw = torch.randn_like(stacked_loc)
             loc, loc_next = stacked_loc.unbind(0)
             scale, scale_next = stacked_scale.unbind(0)
             eps, eps_next = draw.unbind(0)
+        else:  # the target's sample first, then the actor's; both target critics
+            pair = None
+            loc_next, scale_next = self.actor(next_obs)
+            eps_next = torch.randn_like(loc_next)
+            loc, scale = self.actor(obs)
+            eps = torch.randn_like(loc)
         with torch.no_grad():
             next_action, next_log_prob = squashed_gaussian(loc_next.detach(), scale_next.detach(), eps_next)
             next_q = self.critics.with_params(self.target_params(), next_obs, next_action, pair)
@@ -198,15 +197,16 @@ class FusedSACLoss(nn.Module):
         new_action, log_prob = squashed_gaussian(loc, scale, eps)
         fixed = {k: v.detach() for k, v in self._online.items()}
         q_new = self.critics.with_params(fixed, obs, new_action)
-        if n == 2:
-            loss_q = (q - target).pow(2).sum(0).mean()
-            loss_actor = (alpha * log_prob - q_new.min(0)[0]).mean()
-            lp_alpha = log_prob.detach()
-        else:
+        if redq:
             loss_q = (q - target).pow(2).mean()
             loss_actor = (alpha * log_prob - q_new).mean()
             lp_alpha = torch.stack([log_prob.detach(), next_log_prob])
-        coefficient = log_alpha if n == 2 else log_alpha.exp()  # SACLoss: log α; REDQLoss: α
+            coefficient = log_alpha.exp()  # REDQLoss's α loss: −α (log π + H̄)
+        else:
+            loss_q = (q - target).pow(2).sum(0).mean()
+            loss_actor = (alpha * log_prob - q_new.min(0)[0]).mean()
+            lp_alpha = log_prob.detach()
+            coefficient = log_alpha  # SACLoss's: −log α (log π + H̄)
         loss_alpha = (-coefficient * (lp_alpha + self.target_entropy)).mean()
         return {"loss_actor": loss_actor, "loss_qvalue": loss_q, "loss_alpha": loss_alpha, "alpha": alpha,
                 "entropy": -lp_alpha.mean()}
