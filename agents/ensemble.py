@@ -39,7 +39,8 @@ _LOG2 = math.log(2.0)
 
 
 class EnsembleLinear(nn.Module):
-    """``n`` independent ``nn.Linear(in, out)`` layers as one ``[n, out, in]`` weight: ``[n, B, in] → [n, B, out]``."""
+    """The parameters of ``n`` independent ``nn.Linear(in, out)`` layers as one ``[n, out, in]`` weight
+    (:meth:`CriticEnsemble.with_params` applies them)."""
 
     def __init__(self, n: int, in_features: int, out_features: int) -> None:
         super().__init__()
@@ -51,23 +52,16 @@ class EnsembleLinear(nn.Module):
                 self.weight[i].copy_(layer.weight)
                 self.bias[i].copy_(layer.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``x @ Wᵢᵀ + bᵢ`` for every member i at once."""
-        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
-
 
 class EnsembleLayerNorm(nn.Module):
-    """``n`` independent ``nn.LayerNorm(h)`` (their own gains and biases) over ``[n, B, h]``."""
+    """The gains and biases of ``n`` independent ``nn.LayerNorm(h)`` (:meth:`CriticEnsemble.with_params`
+    applies them)."""
 
     def __init__(self, n: int, h: int) -> None:
         super().__init__()
         self.weight = nn.Parameter(torch.ones(n, h))
         self.bias = nn.Parameter(torch.zeros(n, h))
         self.h = h
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Normalise each row, then each member's affine map."""
-        return torch.addcmul(self.bias.unsqueeze(1), F.layer_norm(x, (self.h,)), self.weight.unsqueeze(1))
 
 
 class CriticEnsemble(nn.Module):
@@ -96,10 +90,7 @@ class CriticEnsemble(nn.Module):
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Every member's Q on the same batch: ``[B, ·] → [n, B]``."""
-        if self.obs_scale is not None:
-            obs = self.obs_scale(obs)
-        x = torch.cat([obs, action], dim=-1)
-        return self.net(x.unsqueeze(0).expand(self.n, *x.shape)).squeeze(-1)
+        return self.with_params(dict(self.named_parameters()), obs, action)
 
     def with_params(self, params: dict[str, torch.Tensor], obs: torch.Tensor, action: torch.Tensor,
                     idx: torch.Tensor | None = None) -> torch.Tensor:
