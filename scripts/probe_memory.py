@@ -7,6 +7,10 @@ Gauss-Seidel on the same LCP and with Bullet's default iterative solver, so that
 the solver or ruled out.  For each solver it also prints what the finger model needs of it (docs/physics.md):
 the largest error of a free finger's bend joints 1 s after a 0.2 rad command (Dantzig: < 0.01 rad).
 
+Two more lines take the Dantzig cycle apart: the same rebuild with no physics step (a solver that never
+solved), and a world built once in which the object is loaded, stepped and removed again (no rebuild: the
+solver is never replaced).
+
     python scripts/probe_memory.py --cycles 200
 """
 
@@ -68,17 +72,25 @@ def _scene(solver: int | None) -> tuple[GraspScene, Callable[[], None]]:
     return scene, set_solver
 
 
-def growth_mb(solver: int | None, cycles: int) -> tuple[float, float]:
-    """Growth of (C heap in use, resident memory) over ``cycles`` rebuild-load-step cycles on 10 test objects."""
+def growth_mb(solver: int | None, cycles: int, steps: int = 100, rebuild: bool = True) -> tuple[float, float]:
+    """Growth of (C heap in use, resident memory) over ``cycles`` cycles on 10 test objects: rebuild the world,
+    load an object, make ``steps`` physics steps; with ``rebuild=False`` the world is built once and each cycle
+    loads, steps and removes the object."""
     scene, set_solver = _scene(solver)
     entries = objects.load_split("test")[:10]
-
-    def cycle(i: int) -> None:
+    if not rebuild:
         scene._build_world()
         set_solver()
-        objects.load_object(scene.client, entries[i % 10], [0.4, -0.1, 0.03], [0, 0, 0, 1])
-        for _ in range(100):
+
+    def cycle(i: int) -> None:
+        if rebuild:
+            scene._build_world()
+            set_solver()
+        body = objects.load_object(scene.client, entries[i % 10], [0.4, -0.1, 0.03], [0, 0, 0, 1])
+        for _ in range(steps):
             pb.stepSimulation(physicsClientId=scene.client)
+        if not rebuild:
+            pb.removeBody(body, physicsClientId=scene.client)
 
     for i in range(WARMUP):
         cycle(i)
@@ -114,6 +126,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
               f"resident {rss:+7.2f} MB over {args.cycles} cycles; free finger off its 0.2 rad command by "
               f"{free_finger_error_rad(solver):.3f} rad after 1 s", flush=True)
+    dantzig = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
+    for name, kw in (("Dantzig, rebuilt, no physics step", {"steps": 0}),
+                     ("Dantzig, world kept, object removed", {"rebuild": False}),
+                     ("default, world kept, object removed", {"rebuild": False, "solver": None})):
+        heap, rss = growth_mb(kw.pop("solver", dantzig), args.cycles, **kw)
+        print(f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
+              f"resident {rss:+7.2f} MB over {args.cycles} cycles", flush=True)
     return 0
 
 
