@@ -7,8 +7,8 @@ ceiling over them (the share of episodes in which any of them succeeds) and the 
 on that object's other repetitions), with 95 % CIs over objects and the choice's paired difference from the
 best single variant.  The last line is one JSON object with the same figures.
 
-    python scripts/ceiling_luck.py results/grasp-ceiling/test-full-protocol/F0.4_2s \\
-        results/grasp-ceiling/test-full-protocol/F0.4-0.2_2s_axis
+    python scripts/ceiling_luck.py results/grasp-ceiling/test-x5/variants/F0.4_2s \\
+        results/grasp-ceiling/test-x5/variants/F0.4-0.2_2s_axis
 """
 
 from __future__ import annotations

@@ -113,3 +113,23 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
     assert (tmp_path / "c" / "summary.json").read_text() == before
     with pytest.raises(ValueError, match=r"unknown variant\(s\) \['nope'\]"):
         run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False, variants=["nope"])
+
+
+def test_committed_full_protocol_summary_is_its_records(tmp_path):
+    """results/grasp-ceiling/test-x5: the summary (synergy, best fixed, ceiling, held-out choice) is what the
+    committed per-variant records give, and the synergy variant replays the baseline's 500 episodes."""
+    from pathlib import Path
+
+    from multifinger.stats import read_records
+
+    src = Path(__file__).resolve().parents[1] / "results" / "grasp-ceiling" / "test-x5"
+    (tmp_path / "variants").symlink_to(src / "variants")
+    again = json.loads(json.dumps(summarise_ceiling(tmp_path)))  # tuples as lists, as in the file
+    assert again == json.loads((src / "summary.json").read_text())
+    assert again["repeats"] == 5 and again["objects"] == 100
+    assert again["ceiling"]["mean_success"] >= again["best_fixed"]["mean_success"] >= again["synergy"]["mean_success"]
+    base = read_records(src.parents[1] / "paper-reproduction" / "eval_baseline" / "episodes.jsonl")
+    syn = read_records(src / "variants" / "synergy" / "episodes.jsonl")
+    key = lambda r: (r["object_id"], r["repeat"])  # noqa: E731
+    assert sorted((key(r), r["seed"], r["max_lift_m"]) for r in syn) == \
+        sorted((key(r), r["seed"], r["max_lift_m"]) for r in base)
