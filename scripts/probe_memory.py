@@ -121,18 +121,19 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.cycles < 1:
         p.error(f"--cycles must be >= 1, got {args.cycles}")
+
+    def growth_line(name: str, solver: int | None, **cycle) -> str:
+        heap, rss = growth_mb(solver, args.cycles, **cycle)
+        return (f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
+                f"resident {rss:+7.2f} MB over {args.cycles} cycles")
+
     for name, solver in SOLVERS.items():
-        heap, rss = growth_mb(solver, args.cycles)
-        print(f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
-              f"resident {rss:+7.2f} MB over {args.cycles} cycles; free finger off its 0.2 rad command by "
+        print(f"{growth_line(name, solver)}; free finger off its 0.2 rad command by "
               f"{free_finger_error_rad(solver):.3f} rad after 1 s", flush=True)
     dantzig = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
-    for name, kw in (("Dantzig, rebuilt, no physics step", {"steps": 0}),
-                     ("Dantzig, world kept, object removed", {"rebuild": False}),
-                     ("default, world kept, object removed", {"rebuild": False, "solver": None})):
-        heap, rss = growth_mb(kw.pop("solver", dantzig), args.cycles, **kw)
-        print(f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
-              f"resident {rss:+7.2f} MB over {args.cycles} cycles", flush=True)
+    print(growth_line("Dantzig, rebuilt, no physics step", dantzig, steps=0), flush=True)
+    print(growth_line("Dantzig, world kept, object removed", dantzig, rebuild=False), flush=True)
+    print(growth_line("default, world kept, object removed", None, rebuild=False), flush=True)
     return 0
 
 

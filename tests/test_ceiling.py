@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -115,25 +116,27 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
         run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False, variants=["nope"])
 
 
+COMMITTED = Path(__file__).resolve().parents[1] / "results"
+
+
 @pytest.mark.parametrize("run", ["test-x5", "train-x5"])
 def test_committed_full_protocol_summary_is_its_records(tmp_path, run):
     """results/grasp-ceiling/{test,train}-x5: the summary (synergy, best fixed, ceiling, held-out choice) is what
-    the committed per-variant records give; on the test split the synergy variant replays the baseline's 500
-    episodes."""
-    from pathlib import Path
-
-    from multifinger.stats import read_records
-
-    src = Path(__file__).resolve().parents[1] / "results" / "grasp-ceiling" / run
+    the committed per-variant records give."""
+    src = COMMITTED / "grasp-ceiling" / run
     (tmp_path / "variants").symlink_to(src / "variants")
     again = json.loads(json.dumps(summarise_ceiling(tmp_path)))  # tuples as lists, as in the file
     assert again == json.loads((src / "summary.json").read_text())
     assert again["repeats"] == 5 and again["objects"] == 100
     assert again["ceiling"]["mean_success"] >= again["best_fixed"]["mean_success"] >= again["synergy"]["mean_success"]
-    if run != "test-x5":
-        return
-    base = read_records(src.parents[1] / "paper-reproduction" / "eval_baseline" / "episodes.jsonl")
-    syn = read_records(src / "variants" / "synergy" / "episodes.jsonl")
+
+
+def test_committed_test_ceiling_synergy_replays_the_baseline():
+    """The test ceiling's synergy variant ran the baseline's 500 protocol episodes, with the same outcomes."""
+    from multifinger.stats import read_records
+
+    base = read_records(COMMITTED / "paper-reproduction" / "eval_baseline" / "episodes.jsonl")
+    syn = read_records(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / "synergy" / "episodes.jsonl")
     key = lambda r: (r["object_id"], r["repeat"])  # noqa: E731
     assert sorted((key(r), r["seed"], r["max_lift_m"]) for r in syn) == \
         sorted((key(r), r["seed"], r["max_lift_m"]) for r in base)
