@@ -27,76 +27,77 @@ from pathlib import Path
 import numpy as np
 
 from agents.evaluation import EvalSpec, evaluate
-from agents.variants import DEFAULT_GRID, SYNERGY, GraspVariant
+from agents.variants import GRIDS, SYNERGY, Grid, GraspVariant
 from multifinger.atomic import atomic_write_json, atomic_write_text
 from multifinger.stats import (SuccessTable, bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, paired_diff, read_records,
                                success_table)
 
 
-def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn") -> EvalSpec:
-    """The evaluation of one variant: the protocol with the per-episode action map.
+def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn",
+                 map_overrides: dict | None = None) -> EvalSpec:
+    """The evaluation of one variant: the protocol with the per-episode action map (with ``map_overrides``, its
+    grid's :meth:`Grid.task_overrides`).
 
     The records keep the decision's observation in the ``full`` layout (a superset of every layout, which does
     not change the episode), so a run on the train split serves as prior data for any observation setting.
     """
     kw = {k: val for k, val in dataclasses.asdict(v).items() if k != "name"}
     return EvalSpec(policy="grasp_variant", split=split, repeats=repeats, limit=limit, planner=planner,
-                    policy_kwargs=kw, task_overrides={"action_mode": "episode", "observation": "full"})
+                    policy_kwargs=kw, task_overrides={"action_mode": "episode", "observation": "full",
+                                                      **(map_overrides or {})})
 
 
 def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,
-                grid: tuple[GraspVariant, ...] = DEFAULT_GRID, progress: bool = True,
-                variants: list[str] | None = None) -> dict:
+                grid: Grid = GRIDS["default"], progress: bool = True, variants: list[str] | None = None) -> dict:
     """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files.
 
     ``variants``: evaluate only these (e.g. to extend a few variants to more repetitions); the summary files are
     then left as they are, and the return value is ``{"variants": {name: that variant's evaluation summary}}``.
     """
-    names = [v.name for v in grid]
-    if len(set(names)) != len(names) or SYNERGY not in names:
-        raise ValueError(f"a grid needs unique variant names including {SYNERGY!r}, got {names}")
+    names = [v.name for v in grid.variants]
     unknown = sorted(set(variants or ()) - set(names))
     if unknown:
         raise ValueError(f"unknown variant(s) {unknown}; the grid's variants are {names}")
     out = Path(out_dir)
-    done = {v.name: evaluate(variant_spec(v, split, repeats, limit), out / "variants" / v.name, workers=workers,
-                             progress=progress)
-            for v in grid if variants is None or v.name in variants}
+    done = {v.name: evaluate(variant_spec(v, split, repeats, limit, map_overrides=grid.task_overrides()),
+                             out / "variants" / v.name, workers=workers, progress=progress)
+            for v in grid.variants if variants is None or v.name in variants}
     if variants is None:
         return summarise_ceiling(out, grid)
     return {"variants": done}
 
 
-def summarise_ceiling(out_dir: str | Path, grid: tuple[GraspVariant, ...] = DEFAULT_GRID) -> dict:
+def summarise_ceiling(out_dir: str | Path, grid: Grid = GRIDS["default"]) -> dict:
     """summary.json, summary.md and per_object.csv of a finished ceiling run."""
     out = Path(out_dir)
-    recs = {v.name: read_records(out / "variants" / v.name / "episodes.jsonl") for v in grid}
+    variants = grid.variants
+    recs = {v.name: read_records(out / "variants" / v.name / "episodes.jsonl") for v in variants}
     tables = {n: success_table(r) for n, r in recs.items()}
     syn = tables[SYNERGY]
     for n, t in tables.items():
         if t.object_ids != syn.object_ids or t.columns != syn.columns or not np.array_equal(t.seeds, syn.seeds):
             raise ValueError(f"variant {n} did not run the synergy's episodes (expected the same objects, repeats and seeds)")
-    stack = np.stack([tables[v.name].success for v in grid])  # variants × objects × repeats
+    stack = np.stack([tables[v.name].success for v in variants])  # variants × objects × repeats
     if np.isnan(stack).any():
         raise ValueError(f"{out} has unfinished variants: run the ceiling to the end first")
     rows = {}
-    for v in grid:
+    for v in variants:
         t = tables[v.name]
         rows[v.name] = {"describe": v.describe(), "mean_success": float(t.success.mean()),
                         "ci95": list(bootstrap_ci(t.success)),
                         "minus_synergy": None if v.name == SYNERGY else paired_diff(t, syn)}
-    best = max((v.name for v in grid), key=lambda n: rows[n]["mean_success"])
+    best = max((v.name for v in variants), key=lambda n: rows[n]["mean_success"])
     some = stack.max(axis=0)  # objects × repeats: did any variant succeed in this episode?
     ceiling = {"mean_success": float(some.mean()), "ci95": list(bootstrap_ci(some))}
-    d = some.mean(axis=1) - stack[[v.name for v in grid].index(best)].mean(axis=1)
+    d = some.mean(axis=1) - stack[[v.name for v in variants].index(best)].mean(axis=1)
     summary = {"episodes_per_variant": int(some.size), "objects": len(syn.object_ids), "repeats": int(some.shape[1]),
                "synergy": rows[SYNERGY], "best_fixed": {"name": best, **rows[best]}, "ceiling": ceiling,
                "ceiling_minus_best_fixed": float(d.mean()), "variants": rows}
     if some.shape[1] >= 2:
         summary["held_out_choice"] = held_out_summary(stack, tables[best])
     atomic_write_json(out / "summary.json", summary)
-    _write_per_object(out / "per_object.csv", syn.object_ids, grid, stack, best)
-    atomic_write_text(out / "summary.md", _markdown(summary, grid))
+    _write_per_object(out / "per_object.csv", syn.object_ids, variants, stack, best)
+    atomic_write_text(out / "summary.md", _markdown(summary, variants))
     return summary
 
 

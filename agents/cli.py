@@ -106,9 +106,10 @@ def _quickstart(args: argparse.Namespace) -> None:
 
 def _ceiling(args: argparse.Namespace) -> None:
     from agents.ceiling import run_ceiling
+    from agents.variants import GRIDS
 
     s = run_ceiling(args.out, split=args.split, repeats=args.repeats, limit=args.limit, workers=args.workers,
-                    variants=args.variants)
+                    grid=GRIDS[args.grid], variants=args.variants)
     if args.variants:
         for name, v in s["variants"].items():
             print(f"{name}: success {100 * v['mean_success']:.1f}% over {v['episodes']} episodes")
@@ -173,6 +174,8 @@ def register(sub) -> None:
     c.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
     c.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")
     c.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes")
+    c.add_argument("--grid", default="default", choices=["default", "longer-closes"],
+                   help="which grid of variants (agents/variants.py: GRIDS)")
     c.add_argument("--variants", nargs="+", default=None, metavar="NAME",
                    help="run only these variants of the grid, e.g. to extend them to more --repeats (unset: all; "
                         "the summary is then not rewritten)")

@@ -4,8 +4,9 @@ A :class:`GraspVariant` is a choice of the synergy's parameters — closing comm
 or one per finger), palm height above the object's centre, closing time, and the yaw (of the best grasp,
 of another of the top-5 grasps, or offset) — turned into an action of the per-episode action map
 (``TaskConfig(action_mode="episode")``, :class:`multifinger.actions.EpisodeMap`), so each variant is a
-point of the action space that a learner of that mode acts in.  :data:`DEFAULT_GRID` is the grid that
-``multifinger ceiling`` (:mod:`agents.ceiling`) runs.
+point of the action space that a learner of that mode acts in.  A :class:`Grid` names a set of variants and
+the per-episode map's settings whose range holds them; :data:`GRIDS` are the grids that ``multifinger ceiling
+--grid NAME`` (:mod:`agents.ceiling`) runs, :data:`DEFAULT_GRID` the default one's variants.
 """
 
 from __future__ import annotations
@@ -95,3 +96,45 @@ DEFAULT_GRID: tuple[GraspVariant, ...] = (
     GraspVariant("F0.4-0.2_2s_axis", close_time_s=2.0, commands=(0.4, 0.2, 0.4, 0.2)),
 )
 SYNERGY = "synergy"  # the name of the synergy (a = 0) in every grid
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A named grid of variants, with the settings of the per-episode map (``TaskConfig.episode_action``) whose
+    range holds every one of them (empty: the map's defaults)."""
+
+    name: str
+    variants: tuple[GraspVariant, ...]
+    episode_action: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names) or SYNERGY not in names:
+            raise ValueError(f"grid {self.name!r} needs unique variant names including {SYNERGY!r}, got {names}")
+
+    def task_overrides(self) -> dict:
+        """The evaluator's task settings of every variant's episodes (besides the action mode and observation)."""
+        return {f"episode_action.{k}": v for k, v in self.episode_action}
+
+
+# A second grid (ours), beyond the default one's edges in the directions that paid there: a longer close than 2 s
+# (1 s → 2 s gained 1.6 points at F = 0.4 on the test objects), the palm lower than 6 cm above the object's
+# centre (8 → 6 cm gained 1.0 at 2 s), and the closing-axis pattern with a milder difference.  F stays at the
+# command range's top (0.4).  Its map is centred on a 2 s close (1–4 s) with a ±4 cm reach (4–12 cm).
+LONGER_CLOSES: tuple[GraspVariant, ...] = (
+    GraspVariant("synergy"),
+    GraspVariant("F0.4_reach6_2s", close_command_rad=0.4, finger_reach_m=0.06, close_time_s=2.0),
+    GraspVariant("F0.4_3s", close_command_rad=0.4, close_time_s=3.0),
+    GraspVariant("F0.4_4s", close_command_rad=0.4, close_time_s=4.0),
+    GraspVariant("F0.4_reach6_3s", close_command_rad=0.4, finger_reach_m=0.06, close_time_s=3.0),
+    GraspVariant("F0.4_reach6_4s", close_command_rad=0.4, finger_reach_m=0.06, close_time_s=4.0),
+    GraspVariant("F0.4_reach5_3s", close_command_rad=0.4, finger_reach_m=0.05, close_time_s=3.0),
+    GraspVariant("F0.4_reach4_3s", close_command_rad=0.4, finger_reach_m=0.04, close_time_s=3.0),
+    GraspVariant("F0.4-0.3_reach6_3s_axis", finger_reach_m=0.06, close_time_s=3.0, commands=(0.4, 0.3, 0.4, 0.3)),
+    GraspVariant("F0.4-0.2_reach6_3s_axis", finger_reach_m=0.06, close_time_s=3.0, commands=(0.4, 0.2, 0.4, 0.2)),
+)
+GRIDS: dict[str, Grid] = {
+    "default": Grid("default", DEFAULT_GRID),
+    "longer-closes": Grid("longer-closes", LONGER_CLOSES,
+                          (("centre_close_time_s", 2.0), ("reach_range_m", 0.04))),
+}

@@ -10,14 +10,16 @@ import numpy as np
 import pytest
 
 from agents.ceiling import run_ceiling, summarise_ceiling
-from agents.variants import GraspVariant
+from agents.variants import GRIDS, Grid, GraspVariant
 from agents.evaluation import EvalSpec, evaluate
 from multifinger.task import TaskConfig
 
 
 class _Task:  # what GraspVariant.action reads: the action map and the planned grasps
-    def __init__(self, yaws):
-        self.config = TaskConfig(action_mode="episode")
+    def __init__(self, yaws, overrides=None):
+        from multifinger.config import apply_overrides
+
+        self.config = apply_overrides(TaskConfig(action_mode="episode"), overrides or {})
         from multifinger.actions import make_action_map
 
         self.action_map = make_action_map(self.config)
@@ -39,6 +41,43 @@ def test_variant_actions_by_hand():
         GraspVariant("a b")
 
 
+@pytest.mark.parametrize("name", sorted(GRIDS))
+def test_every_grid_variant_is_an_action_of_its_map(name):
+    """Each variant of each grid lies inside its grid's map and the map executes exactly its parameters."""
+    g = GRIDS[name]
+    t = _Task([0.3], g.task_overrides())
+    for v in g.variants:
+        a = np.asarray(v.action(t), np.float32)  # what a policy hands the env
+        assert np.all(np.abs(a) <= 1), (v.name, a)
+        yaw, reach, close_time, f = t.action_map.parameters(a)
+        syn = t.config.synergy
+        assert yaw == pytest.approx(v.yaw_offset_rad, abs=1e-6)
+        assert reach == pytest.approx(syn.finger_reach_m if v.finger_reach_m is None else v.finger_reach_m, abs=1e-7)
+        assert close_time == pytest.approx(syn.close_time_s if v.close_time_s is None else v.close_time_s, rel=1e-6)
+        want = v.commands or (syn.close_command_rad if v.close_command_rad is None else v.close_command_rad,) * 4
+        np.testing.assert_allclose(f, want, atol=1e-7)
+    # the longer closes lie outside the default map: the grid's own settings are what makes them actions
+    if g.episode_action:
+        with pytest.raises(ValueError, match="outside the map's range"):
+            for v in g.variants:
+                v.action(_Task([0.3]))
+
+
+def test_grid_needs_the_synergy_and_unique_names():
+    with pytest.raises(ValueError, match="synergy"):
+        Grid("g", (GraspVariant("F0.4", close_command_rad=0.4),))
+    with pytest.raises(ValueError, match="unique"):
+        Grid("g", (GraspVariant("synergy"), GraspVariant("synergy")))
+
+
+def test_cli_grid_choices_are_the_grids():
+    from agents.cli import build_parser
+
+    action = next(a for a in build_parser()._subparsers._group_actions[0].choices["ceiling"]._actions
+                  if a.dest == "grid")
+    assert sorted(action.choices) == sorted(GRIDS)
+
+
 def _write(folder, successes, seeds):
     folder.mkdir(parents=True)
     with open(folder / "episodes.jsonl", "w") as fh:
@@ -54,7 +93,7 @@ def test_summary_by_hand(tmp_path):
     table = {"synergy": [1, 0, 0, 0], "F0.4": [0, 1, 1, 0], "F0.3": [1, 0, 0, 0]}
     for name, s in table.items():
         _write(tmp_path / "variants" / name, dict(zip(eps, map(bool, s))), seeds)
-    out = summarise_ceiling(tmp_path, grid)
+    out = summarise_ceiling(tmp_path, Grid("g", grid))
     assert out["synergy"]["mean_success"] == 0.25
     assert out["best_fixed"]["name"] == "F0.4" and out["best_fixed"]["mean_success"] == 0.5
     assert out["ceiling"]["mean_success"] == 0.75  # episodes (0,0), (0,1), (10,0); none succeeds on (10,1)
@@ -73,7 +112,7 @@ def test_summary_by_hand(tmp_path):
     _write(tmp_path / "other" / "variants" / "synergy", dict(zip(eps, [True] * 4)), seeds)
     _write(tmp_path / "other" / "variants" / "F0.4", dict(zip(eps, [True] * 4)), {e: 99 for e in eps})
     with pytest.raises(ValueError, match="episodes"):
-        summarise_ceiling(tmp_path / "other", grid[:2])
+        summarise_ceiling(tmp_path / "other", Grid("g", grid[:2]))
 
 
 def test_held_out_choice_finds_per_object_winners_and_not_luck():
@@ -94,7 +133,7 @@ def test_held_out_choice_finds_per_object_winners_and_not_luck():
 
 
 def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
-    grid = (GraspVariant("synergy"), GraspVariant("F0.4_2s", close_command_rad=0.4, close_time_s=2.0))
+    grid = Grid("g", (GraspVariant("synergy"), GraspVariant("F0.4_2s", close_command_rad=0.4, close_time_s=2.0)))
     s = run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False)
     assert s["episodes_per_variant"] == 2
     assert s["ceiling"]["mean_success"] >= max(r["mean_success"] for r in s["variants"].values())
