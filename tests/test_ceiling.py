@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -158,15 +159,19 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
 COMMITTED = Path(__file__).resolve().parents[1] / "results"
 
 
-@pytest.mark.parametrize("run", ["test-x5", "train-x5"])
-def test_committed_full_protocol_summary_is_its_records(tmp_path, run):
-    """results/grasp-ceiling/{test,train}-x5: the summary (synergy, best fixed, ceiling, held-out choice) is what
-    the committed per-variant records give."""
+@pytest.mark.parametrize("run, grid, repeats", [("test-x5", "default", 5), ("train-x5", "default", 5),
+                                                ("train-longer-closes", "longer-closes", 2)])
+def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats):
+    """results/grasp-ceiling/<run>: the summary (synergy, best fixed, ceiling, held-out choice) is what the
+    committed per-variant records give."""
     src = COMMITTED / "grasp-ceiling" / run
     (tmp_path / "variants").symlink_to(src / "variants")
-    again = json.loads(json.dumps(summarise_ceiling(tmp_path)))  # tuples as lists, as in the file
+    again = json.loads(json.dumps(summarise_ceiling(tmp_path, GRIDS[grid])))  # tuples as lists, as in the file
     assert again == json.loads((src / "summary.json").read_text())
-    assert again["repeats"] == 5 and again["objects"] == 100
+    assert again["repeats"] == repeats and again["objects"] == 100
+    assert all(json.loads((src / "variants" / v.name / "meta.json").read_text())["spec"]["task_overrides"]
+               == {"action_mode": "episode", "observation": "full", **GRIDS[grid].task_overrides()}
+               for v in GRIDS[grid].variants)
     assert again["ceiling"]["mean_success"] >= again["best_fixed"]["mean_success"] >= again["synergy"]["mean_success"]
 
 
@@ -179,3 +184,34 @@ def test_committed_test_ceiling_synergy_replays_the_baseline():
     key = lambda r: (r["object_id"], r["repeat"])  # noqa: E731
     assert sorted((key(r), r["seed"], r["max_lift_m"]) for r in syn) == \
         sorted((key(r), r["seed"], r["max_lift_m"]) for r in base)
+
+
+@pytest.mark.parametrize("variant", ["synergy", "F0.4_reach6_2s"])
+def test_committed_longer_closes_grid_replays_the_default_grid(variant):
+    """The same grasp in the longer-closes grid's map (centred on 2 s, ±4 cm) runs the same episode as in the default
+    map: its train records are the default grid's train records of repetitions 0 and 1, bit for bit."""
+    from multifinger.stats import read_records
+
+    def rows(run, reps):
+        recs = read_records(COMMITTED / "grasp-ceiling" / run / "variants" / variant / "episodes.jsonl")
+        return sorted((r["object_id"], r["repeat"], r["seed"], r["max_lift_m"], r["reason"]) for r in recs
+                      if r["repeat"] < reps)
+
+    assert rows("train-longer-closes", 2) == rows("train-x5", 2) and len(rows("train-x5", 2)) == 200
+
+
+@pytest.mark.parametrize("variant", ["F0.4_4s", "F0.4-0.2_reach6_3s_axis"])
+def test_committed_longer_closes_test_runs_are_the_protocol_episodes(variant):
+    """results/grasp-ceiling/test-longer-closes: the second grid's variants on the test protocol's 500 episodes (the
+    first grid's seeds, so the two pair), in the second grid's map."""
+    from multifinger.stats import read_records
+
+    src = COMMITTED / "grasp-ceiling" / "test-longer-closes" / "variants" / variant
+    spec = json.loads((src / "meta.json").read_text())["spec"]
+    v = next(v for v in GRIDS["longer-closes"].variants if v.name == variant)
+    assert spec["policy_kwargs"] == json.loads(json.dumps({k: x for k, x in dataclasses.asdict(v).items() if k != "name"}))
+    assert spec["task_overrides"] == {"action_mode": "episode", "observation": "full",
+                                      **GRIDS["longer-closes"].task_overrides()}
+    seeds = lambda path: sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))  # noqa: E731
+    assert seeds(src / "episodes.jsonl") == \
+        seeds(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / "synergy" / "episodes.jsonl")
