@@ -215,3 +215,19 @@ def test_committed_longer_closes_test_runs_are_the_protocol_episodes(variant):
     seeds = lambda path: sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))  # noqa: E731
     assert seeds(src / "episodes.jsonl") == \
         seeds(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / "synergy" / "episodes.jsonl")
+
+
+@pytest.mark.parametrize("policy", ["synergy", "F0.4_reach6_2s"])
+def test_committed_lower_minimum_height_runs_are_the_protocol_episodes(policy):
+    """results/grasp-ceiling/min-height-9.5cm: the synergy and the best fixed grasp with the palm allowed down to
+    9.5 cm, on the test protocol's 500 episodes (so they pair with the ceiling's runs at Eq. 8's 11 cm)."""
+    from multifinger.stats import read_records
+
+    src = COMMITTED / "grasp-ceiling" / "min-height-9.5cm" / policy
+    spec = json.loads((src / "meta.json").read_text())["spec"]
+    assert spec["policy"] == "baseline" and spec["task_overrides"] == {"scene.wrist_height_min_m": 0.095}
+    assert spec["policy_kwargs"] == ({} if policy == "synergy" else
+                                     {"close_command_rad": 0.4, "finger_reach_m": 0.06, "close_time_s": 2.0})
+    seeds = lambda path: sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))  # noqa: E731
+    assert seeds(src / "episodes.jsonl") == seeds(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / policy
+                                                  / "episodes.jsonl")
