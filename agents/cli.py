@@ -124,6 +124,7 @@ def register(sub) -> None:
     ``multifinger`` parser."""
     from agents import media, report, train_cli  # `multifinger train` lives with the RL code; report and episode
     from agents.evaluation import SPLITS
+    from agents.variants import GRIDS
 
     e = sub.add_parser("evaluate", help="the paper's test protocol for a policy",
                        description="The paper's test protocol (Sec. V) for a policy; resumes a matching --out.")
@@ -174,7 +175,7 @@ def register(sub) -> None:
     c.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
     c.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")
     c.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes")
-    c.add_argument("--grid", default="default", choices=["default", "longer-closes"],
+    c.add_argument("--grid", default="default", choices=list(GRIDS),
                    help="which grid of variants (agents/variants.py: GRIDS)")
     c.add_argument("--variants", nargs="+", default=None, metavar="NAME",
                    help="run only these variants of the grid, e.g. to extend them to more --repeats (unset: all; "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -10,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.ceiling import run_ceiling, summarise_ceiling
+from agents.ceiling import run_ceiling, summarise_ceiling, variant_spec
 from agents.variants import GRIDS, Grid, GraspVariant
 from agents.evaluation import EvalSpec, evaluate
 from multifinger.task import TaskConfig
@@ -159,6 +158,20 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
 COMMITTED = Path(__file__).resolve().parents[1] / "results"
 
 
+def _episode_keys(path) -> list[tuple]:
+    """(object, repeat, seed) of every record of an evaluation's episodes.jsonl, sorted."""
+    from multifinger.stats import read_records
+
+    return sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))
+
+
+def _variant_spec(grid: str, variant: str):
+    """The evaluation spec that ``multifinger ceiling --grid GRID`` writes for one variant (its protocol fields aside)."""
+    g = GRIDS[grid]
+    return variant_spec(next(v for v in g.variants if v.name == variant), "test", 5, None,
+                        map_overrides=g.task_overrides())
+
+
 @pytest.mark.parametrize("run, grid, repeats", [("test-x5", "default", 5), ("train-x5", "default", 5),
                                                 ("train-longer-closes", "longer-closes", 2)])
 def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats):
@@ -170,8 +183,7 @@ def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, rep
     assert again == json.loads((src / "summary.json").read_text())
     assert again["repeats"] == repeats and again["objects"] == 100
     assert all(json.loads((src / "variants" / v.name / "meta.json").read_text())["spec"]["task_overrides"]
-               == {"action_mode": "episode", "observation": "full", **GRIDS[grid].task_overrides()}
-               for v in GRIDS[grid].variants)
+               == _variant_spec(grid, v.name).task_overrides for v in GRIDS[grid].variants)
     assert again["ceiling"]["mean_success"] >= again["best_fixed"]["mean_success"] >= again["synergy"]["mean_success"]
 
 
@@ -204,30 +216,23 @@ def test_committed_longer_closes_grid_replays_the_default_grid(variant):
 def test_committed_longer_closes_test_runs_are_the_protocol_episodes(variant):
     """results/grasp-ceiling/test-longer-closes: the second grid's variants on the test protocol's 500 episodes (the
     first grid's seeds, so the two pair), in the second grid's map."""
-    from multifinger.stats import read_records
-
     src = COMMITTED / "grasp-ceiling" / "test-longer-closes" / "variants" / variant
     spec = json.loads((src / "meta.json").read_text())["spec"]
-    v = next(v for v in GRIDS["longer-closes"].variants if v.name == variant)
-    assert spec["policy_kwargs"] == json.loads(json.dumps({k: x for k, x in dataclasses.asdict(v).items() if k != "name"}))
-    assert spec["task_overrides"] == {"action_mode": "episode", "observation": "full",
-                                      **GRIDS["longer-closes"].task_overrides()}
-    seeds = lambda path: sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))  # noqa: E731
-    assert seeds(src / "episodes.jsonl") == \
-        seeds(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / "synergy" / "episodes.jsonl")
+    want = _variant_spec("longer-closes", variant)
+    assert spec["policy_kwargs"] == json.loads(json.dumps(want.policy_kwargs))  # tuples as lists, as in the file
+    assert spec["task_overrides"] == want.task_overrides
+    assert _episode_keys(src / "episodes.jsonl") == \
+        _episode_keys(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / "synergy" / "episodes.jsonl")
 
 
 @pytest.mark.parametrize("policy", ["synergy", "F0.4_reach6_2s"])
 def test_committed_lower_minimum_height_runs_are_the_protocol_episodes(policy):
     """results/grasp-ceiling/min-height-9.5cm: the synergy and the best fixed grasp with the palm allowed down to
     9.5 cm, on the test protocol's 500 episodes (so they pair with the ceiling's runs at Eq. 8's 11 cm)."""
-    from multifinger.stats import read_records
-
     src = COMMITTED / "grasp-ceiling" / "min-height-9.5cm" / policy
     spec = json.loads((src / "meta.json").read_text())["spec"]
     assert spec["policy"] == "baseline" and spec["task_overrides"] == {"scene.wrist_height_min_m": 0.095}
     assert spec["policy_kwargs"] == ({} if policy == "synergy" else
                                      {"close_command_rad": 0.4, "finger_reach_m": 0.06, "close_time_s": 2.0})
-    seeds = lambda path: sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))  # noqa: E731
-    assert seeds(src / "episodes.jsonl") == seeds(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / policy
-                                                  / "episodes.jsonl")
+    assert _episode_keys(src / "episodes.jsonl") == \
+        _episode_keys(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / policy / "episodes.jsonl")
