@@ -212,6 +212,9 @@ class TrainConfig:
     env_workers: int = 0  # ours: 0 = the env steps in the training process; K >= 1 = K envs in worker processes,
     #                       stepped side by side in rounds of one episode each while this process makes the
     #                       updates, so the policy acts one round behind them (agents/envpool.py)
+    loss: str = "torchrl"  # ours: "torchrl" = TorchRL's SACLoss (twin Q) or REDQLoss (an ensemble), one per agent
+    #                        group in MASAC/ISAC; "fused" = the same losses on batched critic ensembles
+    #                        (agents/ensemble.py), about 2× (SAC) to 4× (MASAC/ISAC) cheaper a gradient step
     compile: bool = False  # ours: torch.compile each loss (its forward and backward graphs): gradient steps of the
     #                      paper's small nets ~1.8× faster alone, a run ~7 % faster, after ~30 s of compilation; the
     #                      losses agree with the eager ones to ~1e-7, not bit for bit (needs a C++ compiler)
@@ -229,6 +232,8 @@ class TrainConfig:
                              f"({self.task.max_steps}) so that checkpoints fall on episode ends")
         if self.env_workers < 0:
             raise ValueError(f"env_workers must be >= 0 (0 = the env in the training process), got {self.env_workers}")
+        if self.loss not in ("torchrl", "fused"):
+            raise ValueError(f"loss must be 'torchrl' or 'fused', got {self.loss!r}")
         if self.num_critics < 2:
             raise ValueError(f"num_critics must be >= 2 (twin Q or an ensemble), got {self.num_critics}")
         if not 0.0 < self.prior_ratio < 1.0:

@@ -11,7 +11,8 @@ receives the team reward, or (``rewards="decomposed"``) each finger its own shar
 any of the task's (``task``: Eq. 8's per-step actions or the per-episode map, the ``paper`` or ``full``
 observation), as for single-agent SAC.
 
-Two algorithms, one SAC per group (TorchRL's ``SACLoss`` with the group's keys):
+Two algorithms, one SAC per group (TorchRL's ``SACLoss`` with the group's keys, or with ``loss: fused`` the same
+losses on each group's critics batched into one ensemble, ``agents/ensemble.py``):
 
 * **MASAC** — each group's twin critics see the *global state and the joint action*
   Q_g(S, a_wrist, a_f0..a_f3).  The critic target uses a joint next action drawn from every group's
@@ -210,8 +211,11 @@ def _dims(env) -> dict[str, dict]:
 
 
 def make_actor_critic(cfg: MASACConfig, env, layout: ObservationLayout):
-    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and one Q ``TensorDictModule`` (SACLoss twins it)."""
+    """Per group: a TanhNormal ``ProbabilisticActor``, its body, and its critics: one Q ``TensorDictModule`` that
+    SACLoss twins (``loss: torchrl``), or both twins as one :class:`agents.ensemble.GroupCritics` (``loss: fused``)."""
     from tensordict.nn import TensorDictModule
+
+    from agents.ensemble import GroupCritics
 
     dims = _dims(env)
     slots = observation_slots(layout, cfg.full_observation)
@@ -225,22 +229,36 @@ def make_actor_critic(cfg: MASACConfig, env, layout: ObservationLayout):
         actors[g] = tanh_normal_actor(body, (g, "observation"), (g, "action"), env.full_action_spec[g, "action"],
                                       loc_key=(g, "loc"), scale_key=(g, "scale"))
         bodies[g] = body
-        if cfg.algo == "masac":
-            q = CentralQ(state_dim, joint_act, d["n"], share, cfg.hidden, cfg.layer_norm,
-                         _obs_scale(np.arange(state_dim), layout, cfg.kt_scale))
+        central = cfg.algo == "masac"
+        obs_dim, act_dim = (state_dim, joint_act) if central else (d["obs_dim"], d["act_dim"])
+        scale = _obs_scale(np.arange(state_dim) if central else slots[d["agents"][0]], layout, cfg.kt_scale)
+        if cfg.loss == "fused":
+            qvalues[g] = GroupCritics(d["n"], share, central, obs_dim, act_dim, cfg.hidden, cfg.layer_norm, scale)
+            continue
+        if central:
+            q = CentralQ(state_dim, joint_act, d["n"], share, cfg.hidden, cfg.layer_norm, scale)
             in_keys = ["state"] + [(h, "action") for h in dims]
         else:
-            q = LocalQ(d["obs_dim"], d["act_dim"], d["n"], share, cfg.hidden, cfg.layer_norm,
-                       _obs_scale(slots[d["agents"][0]], layout, cfg.kt_scale))
+            q = LocalQ(d["obs_dim"], d["act_dim"], d["n"], share, cfg.hidden, cfg.layer_norm, scale)
             in_keys = [(g, "observation"), (g, "action")]
         qvalues[g] = TensorDictModule(q, in_keys=in_keys, out_keys=[(g, "state_action_value")])
     return actors, bodies, qvalues
 
 
 # ====================================================================== 5. losses, target updates, optimisers
-def make_losses(cfg: MASACConfig, actors: dict, qvalues: dict, env):
-    """Per group: ``SACLoss`` on the group's keys (twin Q, its own learned α), TD(0), ``SoftUpdate``, 3 Adams."""
+def make_losses(cfg: MASACConfig, actors: dict, bodies: dict, qvalues: dict, env):
+    """Per group: ``SACLoss`` on the group's keys (twin Q, its own learned α), TD(0), ``SoftUpdate``, 3 Adams — or,
+    with ``loss: fused``, the same on the group's :class:`agents.ensemble.GroupCritics`."""
     losses, updaters, optim = {}, {}, {}
+    if cfg.loss == "fused":
+        from agents.ensemble import fused_group_loss
+
+        for g in GROUPS:
+            act_dim = env.full_action_spec[g, "action"].shape[-1]
+            losses[g], updaters[g], group_optim = fused_group_loss(cfg, g, list(GROUPS), bodies[g], qvalues[g],
+                                                                   act_dim)
+            optim.update({f"{g}/{k}": o for k, o in group_optim.items()})
+        return losses, updaters, optim
     for g in GROUPS:
         # per-agent keys; "auto" target entropy then is −dim(A_i) per agent (the group dim is a batch dim)
         losses[g], updaters[g], group_optim = sac_loss(
@@ -289,6 +307,24 @@ def team_prior(td, slots: dict[str, np.ndarray], algo: str, rewards: str):
     return TensorDict({**now, "next": nxt}, batch_size=[n])
 
 
+def group_losses(cfg: MASACConfig, losses: dict, actors: dict, bodies: dict, batch) -> dict[str, dict]:
+    """Every group's loss outputs on ``batch``.  MASAC first draws the joint next action a' ~ π(S') that every
+    central critic's target needs (each group's target then re-draws its own part)."""
+    central = cfg.algo == "masac"
+    if cfg.loss == "fused":
+        from agents.ensemble import joint_next_action
+
+        joint = joint_next_action({g: loss.actor for g, loss in losses.items()}, batch) if central else None
+        return {g: loss(batch, joint) for g, loss in losses.items()}
+    if central:
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            for actor in actors.values():
+                actor(batch["next"])
+    return {g: loss(batch) for g, loss in losses.items()}
+
+
 # ====================================================================== 6. the algorithm
 class MultiAgentSAC(Algorithm):
     """MASAC or ISAC (``cfg.algo``): one SAC per group, the team reward (or ``cfg.rewards``' decomposition) for every
@@ -308,7 +344,7 @@ class MultiAgentSAC(Algorithm):
         layout = self.raw_env.driver.task.layout
         self.dims = _dims(self.env)
         self.actors, self.bodies, qvalues = make_actor_critic(cfg, self.env, layout)
-        self.losses, updaters, self.optimisers = make_losses(cfg, self.actors, qvalues, self.env)
+        self.losses, updaters, self.optimisers = make_losses(cfg, self.actors, self.bodies, qvalues, self.env)
         self.target_updaters = list(updaters.values())
         self.transition_keys = _keep_keys(cfg.algo)
         self.reward_keys = [("next", g, "reward") for g in GROUPS]
@@ -336,12 +372,7 @@ class MultiAgentSAC(Algorithm):
 
     def loss(self, batch, step: int):
         """Both groups' three losses, summed (their graphs are independent)."""
-        from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-        if self.cfg.algo == "masac":  # the joint next action a' ~ π(S') that every central critic's target needs
-            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                self.act(batch["next"])
-        out = {g: loss(batch) for g, loss in self.losses.items()}
+        out = group_losses(self.cfg, self.losses, self.actors, self.bodies, batch)
         total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out.values())
         per = {f"{col}_{g}": float(out[g][k].detach()) for g in GROUPS for k, col in LOSS_COLUMNS.items()}
         team = {col: sum(per[f"{col}_{g}"] for g in GROUPS) for col in ("actor_loss", "qvalue_loss", "alpha_loss")}

@@ -47,8 +47,6 @@ class SACConfig(TrainConfig):
     actor_warmup_steps: int = 0  # ours: env steps before the actor and α are updated (the critics learn from the
     #                              first update on); 0 = SB2's behaviour. With residual actions the actor then starts
     #                              following a critic that has seen the synergy's neighbourhood, not a random one
-    loss: str = "torchrl"  # ours: "torchrl" = TorchRL's SACLoss (twin Q) or REDQLoss (an ensemble); "fused" = the
-    #                        same losses on a batched critic ensemble (agents/ensemble.py), about 2× faster a step
     noise_correlation: float = 0.0  # ours: 0 = SAC's independent sample each step; ρ in (0, 1) = the policy's
     #                                 Gaussian noise follows an AR(1) process within an episode, ε_t = ρ ε_{t-1} +
     #                                 √(1-ρ²) ξ_t (unit variance, like Ornstein-Uhlenbeck noise), so that exploring
@@ -56,8 +54,6 @@ class SACConfig(TrainConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.loss not in ("torchrl", "fused"):
-            raise ValueError(f"loss must be 'torchrl' or 'fused', got {self.loss!r}")
         if self.loss == "fused" and self.compile:
             raise ValueError("compile=true compiles TorchRL's losses; loss 'fused' is not compiled: set compile=false "
                              "or loss=torchrl")

@@ -14,6 +14,8 @@
     python scripts/ablate_multiagent.py                          # everything (hours: see docs/multiagent.md)
     python scripts/ablate_multiagent.py --stage summary          # only copy what exists under --runs and report it
     python scripts/ablate_multiagent.py --stage table            # rebuild the report from the copies in --results
+    python scripts/ablate_multiagent.py --set loss=fused --runs runs/ma-fused --results runs/ma-fused/results
+                                                                 # the same losses at a third of the cost a step
     python scripts/ablate_multiagent.py --variants masac_shared --seeds 0 --steps 200 --limit 1 --repeats 1 \\
         --runs runs/scratch/ma_smoke --results runs/scratch/ma_smoke/results    # a smoke test
 """
@@ -40,8 +42,9 @@ VARIANTS: dict[str, Path] = {  # name → its recipe (algorithm and finger shari
 # ------------------------------------------------------------------ 1. training
 def train_argv(args: argparse.Namespace, variant: str, seed: int, out: Path, resume: bool) -> list[str]:
     """The ``multifinger train`` options of one variant and seed: its recipe file, the seed, the budget, the folder."""
-    return ["--config", str(VARIANTS[variant]), "--seed", str(seed), "--steps", str(args.steps), "--out", str(out),
-            "--no-progress"] + (["--resume"] if resume else [])
+    settings = [a for kv in args.set for a in ("--set", kv)]
+    return ["--config", str(VARIANTS[variant]), *settings, "--seed", str(seed), "--steps", str(args.steps),
+            "--out", str(out), "--no-progress"] + (["--resume"] if resume else [])
 
 
 def train_cmd(args: argparse.Namespace, variant: str, seed: int, out: Path, resume: bool) -> list[str]:
@@ -162,6 +165,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--limit", type=int, default=None, help="first N test objects only (smoke runs)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting of every variant's training run besides its recipe (multifinger train --set), "
+                        "e.g. loss=fused; give runs made so their own --runs and --results")
     p.add_argument("--train-jobs", type=int, default=2)
     p.add_argument("--eval-workers", type=int, default=2)
     p.add_argument("--runs", default=str(ROOT / "runs" / "multiagent"))
@@ -173,7 +179,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--log-dir", default=str(ROOT / "runs" / "multiagent" / "logs"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    args.recipes = recipes(args)
+    try:
+        args.recipes = recipes(args)
+    except ValueError as e:  # a bad --set: one line, exit status 2
+        p.error(str(e))
     args.planner = next(iter(args.recipes.values())).task.planner  # the training runs' and the evaluations'
     t0 = time.perf_counter()
     if args.stage in ("all", "train"):

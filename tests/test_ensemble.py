@@ -176,4 +176,113 @@ def test_loss_setting_is_checked():
         SACConfig(loss="fused", compile=True)
     from agents.masac import MASACConfig
 
-    assert "loss" not in {f.name for f in dataclasses.fields(MASACConfig)}  # the multi-agent SACs refuse the key
+    with pytest.raises(ValueError, match="loss must be"):
+        MASACConfig(loss="vmap")
+    assert MASACConfig(loss="fused").loss == "fused"
+
+
+# ------------------------------------------------------------------ the multi-agent SACs' per-group losses
+def _team(algo: str, share: bool):
+    """MASAC/ISAC's TorchRL losses and fused ones on the same actors, with the fused critics and targets set to
+    TorchRL's (the targets first moved off the online critics); built from the env's specs, without a scene."""
+    from torchrl.data import Bounded, Composite, Unbounded
+
+    from agents.masac import GROUPS, MASACConfig, make_actor_critic, make_losses, observation_slots
+    from multifinger.task import ObservationLayout
+
+    layout = ObservationLayout(10, "paper", False)
+    slots = observation_slots(layout)
+    n = {g: len(a) for g, a in GROUPS.items()}
+    act = {"wrist": 2, "finger": 1}
+
+    class Specs:  # what make_actor_critic and make_losses read of the wrapped PettingZoo env
+        full_observation_spec = Composite(
+            {"state": Unbounded((layout.dim,)),
+             **{g: Composite({"observation": Unbounded((n[g], len(slots[a[0]])))}, shape=(n[g],))
+                for g, a in GROUPS.items()}})
+        full_action_spec = Composite(
+            {g: Composite({"action": Bounded(-1.0, 1.0, (n[g], act[g]))}, shape=(n[g],)) for g in GROUPS})
+
+    torch.manual_seed(0)
+    cfg = MASACConfig(algo=algo, share_fingers=share, hidden=HIDDEN, kt_scale=0.5, progress=False)
+    fused_cfg = dataclasses.replace(cfg, loss="fused")
+    actors, bodies, qvalues = make_actor_critic(cfg, Specs, layout)
+    ref = make_losses(cfg, actors, bodies, qvalues, Specs)
+    fused = make_losses(fused_cfg, actors, bodies, make_actor_critic(fused_cfg, Specs, layout)[2], Specs)
+    with torch.no_grad():
+        for g in GROUPS:
+            r, f = ref[0][g], fused[0][g]
+            for k, t in r.target_qvalue_network_params.items(True, True):
+                if k[-3] == "params":  # the weights, not the unit factors (buffers)
+                    t.add_(0.05 * torch.randn_like(t))
+            for mine, theirs in ((dict(f.critics.named_parameters()), r.qvalue_network_params),
+                                 (f.target_params(), r.target_qvalue_network_params)):
+                by_layer = {k[-2:]: v for k, v in theirs.items(True, True) if k[-3] == "params"}
+                for name, p in mine.items():
+                    layer, kind = name.split(".")[-2:]  # ensemble.net.<layer>.<weight|bias>
+                    p.copy_(by_layer[(layer, kind)].reshape(p.shape))  # [2, (k,) ...] → [2k, ...], twin-major
+            r.log_alpha.fill_(-1.3)
+            f.log_alpha.fill_(-1.3)
+    return cfg, fused_cfg, actors, bodies, ref, fused, n, act, layout.dim, slots
+
+
+def _team_batch(n, act, state_dim, slots):
+    from agents.masac import GROUPS
+
+    g_ = torch.Generator().manual_seed(5)
+    td = {"state": torch.randn(B, state_dim, generator=g_), ("next", "state"): torch.randn(B, state_dim, generator=g_)}
+    for g, agents in GROUPS.items():
+        d = len(slots[agents[0]])
+        td.update({(g, "observation"): torch.randn(B, n[g], d, generator=g_),
+                   (g, "action"): torch.rand(B, n[g], act[g], generator=g_) * 2 - 1,
+                   ("next", g, "observation"): torch.randn(B, n[g], d, generator=g_),
+                   ("next", g, "reward"): torch.randn(B, n[g], 1, generator=g_),
+                   ("next", g, "terminated"): torch.rand(B, n[g], 1, generator=g_) < 0.2})
+        td[("next", g, "done")] = td[("next", g, "terminated")].clone()
+        td[("next", g, "truncated")] = torch.zeros(B, n[g], 1, dtype=torch.bool)
+    out = TensorDict({}, [B])
+    for k, v in td.items():
+        out[k] = v
+    for g in GROUPS:  # the groups' entries carry the agent dimension, as in the wrapped env's data
+        out[g].batch_size = [B, n[g]]
+        out["next", g].batch_size = [B, n[g]]
+    return out
+
+
+@pytest.mark.parametrize("algo,share", [("masac", True), ("masac", False), ("isac", True), ("isac", False)])
+def test_fused_group_losses_and_gradients_equal_torchrls(algo, share):
+    """MASAC's central and ISAC's local critics, shared or one per agent: the same parameters, batch and random
+    stream give every group's losses, statistics and gradients of TorchRL's per-group SACLoss to float32 rounding."""
+    from agents.masac import GROUPS, group_losses
+
+    cfg, fused_cfg, actors, bodies, ref, fused, n, act, state_dim, slots = _team(algo, share)
+    batch = _team_batch(n, act, state_dim, slots)
+    results = []
+    for c, (losses, _, _) in ((cfg, ref), (fused_cfg, fused)):
+        torch.manual_seed(11)
+        out = group_losses(c, losses, actors, bodies, batch.clone())
+        total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out.values())
+        stats = {(g, k): float(o[k].detach()) for g, o in out.items() for k in LOSS_KEYS}
+        results.append((stats, total))
+    params = [p for b in bodies.values() for p in b.parameters()]
+    grads = [torch.autograd.grad(total, params) for _, total in results]
+    for key, v in results[0][0].items():
+        assert results[1][0][key] == pytest.approx(v, rel=1e-5, abs=1e-6), key
+    for a, b in zip(*grads):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-6)
+    for g in GROUPS:  # the critics' gradients, through each one's own parameters
+        r, f = ref[0][g], fused[0][g]
+        torch.manual_seed(11)
+        q_ref = sum(o["loss_qvalue"] for o in group_losses(cfg, ref[0], actors, bodies, batch.clone()).values())
+        torch.manual_seed(11)
+        q_fused = sum(o["loss_qvalue"] for o in group_losses(fused_cfg, fused[0], actors, bodies, batch.clone()).values())
+        theirs = {k[-2:]: v for k, v in r.qvalue_network_params.items(True, True) if k[-3] == "params"}
+        names = list(dict(f.critics.named_parameters()))
+        g_ref = torch.autograd.grad(q_ref, [theirs[tuple(k.split(".")[-2:])] for k in names])
+        g_fused = torch.autograd.grad(q_fused, list(f.critics.parameters()))
+        for a, b in zip(g_ref, g_fused):
+            torch.testing.assert_close(b, a.reshape(b.shape), rtol=1e-4, atol=1e-6)
+    assert results[0][0][("finger", "loss_qvalue")] > 0
+
+
+LOSS_KEYS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")

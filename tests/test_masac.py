@@ -118,6 +118,26 @@ def test_resume_is_exact_and_continues_step_count(runs, tmp_path):
            [r["episode_reward"] for r in _rows(tmp_path / "train.csv")]
 
 
+@pytest.mark.parametrize("algo,share", [("masac", False), ("isac", True)])
+def test_a_fused_run_resumes_exactly_and_its_policy_acts(tmp_path, algo, share):
+    """``loss: fused``: 50 steps resumed to 100 end where a straight 100-step run ends, bit for bit (networks, target
+    critics, log α, rewards), and the checkpoint's team acts in the evaluator's format."""
+    cfg = dataclasses.replace(CFG, algo=algo, share_fingers=share, loss="fused")
+    train(dataclasses.replace(cfg, total_steps=50), tmp_path / "resumed", object_ids=IDS)
+    train(cfg, tmp_path / "resumed", resume=True, object_ids=IDS)
+    train(cfg, tmp_path / "straight", object_ids=IDS)
+    a, b = (load_checkpoint(tmp_path / d / FINAL_NAME) for d in ("straight", "resumed"))
+    for g in GROUPS:
+        assert any(k.startswith("target_") for k in a["losses"][g])
+        for k in a["losses"][g]:
+            assert torch.equal(a["losses"][g][k], b["losses"][g][k]), (g, k)
+    assert [r["episode_reward"] for r in _rows(tmp_path / "straight" / "train.csv")] == \
+           [r["episode_reward"] for r in _rows(tmp_path / "resumed" / "train.csv")]
+    pol = load_policy(algo, checkpoint=str(tmp_path / "straight" / FINAL_NAME))
+    action = pol.act(np.zeros(ObservationLayout(10).dim, np.float32), np.random.default_rng(0))
+    assert action.shape == (len(AGENTS) + 1,) and np.all(np.abs(action) <= 1)
+
+
 def test_resume_errors_are_clear(runs, tmp_path):
     out_full, _ = runs["masac", True]
     ckpt = str(out_full / CHECKPOINT_NAME)

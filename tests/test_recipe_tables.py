@@ -64,8 +64,19 @@ def test_the_recipes_train_from_config_files(tmp_path):
     assert (cfg.algo, cfg.seed, cfg.total_steps, cfg.progress) == ("sac", 2, 500, False)
     assert "--resume" in reproduce_paper.train_cmd(paper, 2, tmp_path / "seed2", resume=True)
     for variant, (algo, share) in {"masac_unshared": ("masac", False), "isac_shared": ("isac", True)}.items():
-        cmd = ablate_multiagent.train_cmd(argparse.Namespace(steps=300), variant, 1, tmp_path / variant, False)
-        assert Path(cmd[cmd.index("--config") + 1]).parent == ROOT / "configs"
-        cfg = build_run_config(cmd[4:])
-        assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps) == (algo, share, 1, 300)
+        for settings, loss in (([], "torchrl"), (["loss=fused"], "fused")):  # --set reaches every variant's run
+            cmd = ablate_multiagent.train_cmd(argparse.Namespace(steps=300, set=settings), variant, 1,
+                                              tmp_path / variant, False)
+            assert Path(cmd[cmd.index("--config") + 1]).parent == ROOT / "configs"
+            cfg = build_run_config(cmd[4:])
+            assert (cfg.algo, cfg.share_fingers, cfg.seed, cfg.total_steps, cfg.loss) == (algo, share, 1, 300, loss)
     assert not any(tmp_path.iterdir())  # building the configs wrote nothing
+
+
+def test_a_bad_setting_of_the_ablation_is_refused_in_one_line(capsys):
+    for setting, message in (("nope=1", "unknown setting 'nope'"), ("loss=jax", "loss must be 'torchrl' or 'fused'")):
+        with pytest.raises(SystemExit) as e:
+            ablate_multiagent.main(["--set", setting, "--stage", "table", "--results", "unused"])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert ": error: " in err[-1] and message in err[-1], err[-1]
