@@ -349,7 +349,7 @@ def train(cfg: TrainConfig, algorithm: type[Algorithm], out_dir: str | Path, res
         algo.env.close()
     summary = {"algo": algo.name, "seed": cfg.seed, "steps": step, "episodes": episode, "wall_s": round(wall(), 1),
                "steps_per_s": round(step / wall(), 2) if wall() > 0 else None, "env_workers": cfg.env_workers,
-               "final_checkpoint": str(out / FINAL_NAME), "config": cfg.to_dict()}
+               "final_checkpoint": str((out / FINAL_NAME).resolve()), "config": cfg.to_dict()}
     atomic_write_json(out / "summary.json", summary)
     return summary
 

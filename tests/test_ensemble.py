@@ -169,6 +169,18 @@ def test_a_fused_run_resumes_exactly_and_learns(tmp_path):
     assert rms < 0.3, f"the fused learner misses the bandit's targets by {rms:.3f} RMS (random: ~0.64)"
 
 
+def test_a_run_given_a_relative_folder_names_its_final_checkpoint_absolutely(tmp_path, monkeypatch):
+    """The report pairs an evaluation with its training run by the checkpoint's path; an evaluation records it
+    resolved, so the run's summary must too, whatever folder the run was given."""
+    from multifinger.task import TaskConfig
+
+    monkeypatch.chdir(tmp_path)
+    cfg = SACConfig(loss="fused", total_steps=20, learning_starts=10, batch_size=8, checkpoint_every=20,
+                    task=TaskConfig(max_steps=1), progress=False)
+    summary = train(cfg, "run", env_factory=_factory)
+    assert summary["final_checkpoint"] == str((tmp_path / "run" / FINAL_NAME).resolve())
+
+
 def test_loss_setting_is_checked():
     with pytest.raises(ValueError, match="loss must be"):
         SACConfig(loss="jax")

@@ -34,7 +34,7 @@ def test_sac_report_from_committed_records(results, capsys):
     assert rows["baseline"]["success"] == 0.33 and rows["baseline"]["ci95"] == [0.276, 0.386]
     sac = rows["sac_paper"]
     assert sac["seeds"] == [0, 1, 2] and sac["episodes"] == 1500 and sac["paired_episodes"] == 1500
-    assert "-27.3 [-32.3, -22.5]" in (new / "report.md").read_text()  # SAC − baseline, paired
+    assert "-27.1 [-32.1, -22.1]" in (new / "report.md").read_text()  # SAC − baseline, paired
     assert not (results / "no-runs").exists()  # nothing was read from or written to a runs folder
 
 
@@ -46,7 +46,7 @@ def test_multiagent_report_from_committed_records(results, capsys):
     rows = _rows(new / "table.json")
     assert json.loads((new / "table.json").read_text())["reference"] == "sac_paper"
     assert rows["masac_shared"]["success"] == pytest.approx(0.049, abs=5e-4)
-    assert "-0.8 [-2.3, +0.7]" in (new / "report.md").read_text()  # MASAC shared − SAC
+    assert "-1.1 [-2.8, +0.5]" in (new / "report.md").read_text()  # MASAC shared − SAC
     assert not (results / "no-runs").exists()
 
 
