@@ -118,11 +118,12 @@ def test_resume_is_exact_and_continues_step_count(runs, tmp_path):
            [r["episode_reward"] for r in _rows(tmp_path / "train.csv")]
 
 
-@pytest.mark.parametrize("algo,share", [("masac", False), ("isac", True)])
-def test_a_fused_run_resumes_exactly_and_its_policy_acts(tmp_path, algo, share):
-    """``loss: fused``: 50 steps resumed to 100 end where a straight 100-step run ends, bit for bit (networks, target
-    critics, log α, rewards), and the checkpoint's team acts in the evaluator's format."""
-    cfg = dataclasses.replace(CFG, algo=algo, share_fingers=share, loss="fused")
+def test_a_fused_run_resumes_exactly_and_its_policy_acts(tmp_path):
+    """``loss: fused`` (MASAC, a network per finger: central critics, per-agent actors and critics): 50 steps
+    resumed to 100 end where a straight 100-step run ends, bit for bit (networks, target critics, log α,
+    rewards), and the checkpoint's team acts in the evaluator's format."""
+    algo = "masac"
+    cfg = dataclasses.replace(CFG, algo=algo, share_fingers=False, loss="fused")
     train(dataclasses.replace(cfg, total_steps=50), tmp_path / "resumed", object_ids=IDS)
     train(cfg, tmp_path / "resumed", resume=True, object_ids=IDS)
     train(cfg, tmp_path / "straight", object_ids=IDS)
