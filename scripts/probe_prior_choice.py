@@ -7,7 +7,7 @@ predicted success; the score of that choice is the variant's recorded outcome.  
 best fixed variant of the training folds, the cross-validated choice and the ceiling, on the held-out
 episodes.
 
-    python scripts/probe_prior_choice.py --ceiling runs/ceiling-train
+    python scripts/probe_prior_choice.py --ceiling runs/ceiling-train [--epochs 300]
 """
 
 from __future__ import annotations
@@ -60,7 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--ceiling", type=Path, default=Path("runs/ceiling-train"), help="a multifinger ceiling folder")
     p.add_argument("--folds", type=int, default=5, help="folds over the objects")
+    p.add_argument("--epochs", type=int, default=300, help="passes over the training folds per classifier "
+                   "(300 for one repetition of the grid; fewer for more repetitions, the same number of updates)")
     args = p.parse_args(argv)
+    if args.folds < 2 or args.epochs < 1:
+        p.error(f"--folds must be >= 2 and --epochs >= 1, got {args.folds} and {args.epochs}")
     if not (args.ceiling / "variants" / "synergy").is_dir():
         p.error(f"--ceiling {args.ceiling}: expected a multifinger ceiling folder (variants/synergy/ missing)")
     torch.set_num_threads(1)
@@ -73,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in range(args.folds):
         held = np.isin(objs, order[f::args.folds])
         x = np.concatenate([np.repeat(feats[~held], n_var, 0), act[~held].reshape(-1, act.shape[-1])], 1)
-        nets = fit(x, ok[~held].reshape(-1), f)
+        nets = fit(x, ok[~held].reshape(-1), f, epochs=args.epochs)
         xt = torch.as_tensor(np.concatenate([np.repeat(feats[held], n_var, 0), act[held].reshape(-1, act.shape[-1])], 1))
         with torch.no_grad():
             q = torch.stack([n(xt)[:, 0] for n in nets]).mean(0).reshape(-1, n_var).numpy()
