@@ -307,7 +307,7 @@ def team_prior(td, slots: dict[str, np.ndarray], algo: str, rewards: str):
     return TensorDict({**now, "next": nxt}, batch_size=[n])
 
 
-def group_losses(cfg: MASACConfig, losses: dict, actors: dict, bodies: dict, batch) -> dict[str, dict]:
+def group_losses(cfg: MASACConfig, losses: dict, actors: dict, batch) -> dict[str, dict]:
     """Every group's loss outputs on ``batch``.  MASAC first draws the joint next action a' ~ π(S') that every
     central critic's target needs (each group's target then re-draws its own part)."""
     central = cfg.algo == "masac"
@@ -372,7 +372,7 @@ class MultiAgentSAC(Algorithm):
 
     def loss(self, batch, step: int):
         """Both groups' three losses, summed (their graphs are independent)."""
-        out = group_losses(self.cfg, self.losses, self.actors, self.bodies, batch)
+        out = group_losses(self.cfg, self.losses, self.actors, batch)
         total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out.values())
         per = {f"{col}_{g}": float(out[g][k].detach()) for g in GROUPS for k, col in LOSS_COLUMNS.items()}
         team = {col: sum(per[f"{col}_{g}"] for g in GROUPS) for col in ("actor_loss", "qvalue_loss", "alpha_loss")}

@@ -272,7 +272,7 @@ def test_fused_group_losses_and_gradients_equal_torchrls(algo, share):
     results = []
     for c, (losses, _, _) in ((cfg, ref), (fused_cfg, fused)):
         torch.manual_seed(11)
-        out = group_losses(c, losses, actors, bodies, batch.clone())
+        out = group_losses(c, losses, actors, batch.clone())
         total = sum(o["loss_actor"] + o["loss_qvalue"] + o["loss_alpha"] for o in out.values())
         stats = {(g, k): float(o[k].detach()) for g, o in out.items() for k in LOSS_KEYS}
         results.append((stats, total))
@@ -285,9 +285,9 @@ def test_fused_group_losses_and_gradients_equal_torchrls(algo, share):
     for g in GROUPS:  # the critics' gradients, through each one's own parameters
         r, f = ref[0][g], fused[0][g]
         torch.manual_seed(11)
-        q_ref = sum(o["loss_qvalue"] for o in group_losses(cfg, ref[0], actors, bodies, batch.clone()).values())
+        q_ref = sum(o["loss_qvalue"] for o in group_losses(cfg, ref[0], actors, batch.clone()).values())
         torch.manual_seed(11)
-        q_fused = sum(o["loss_qvalue"] for o in group_losses(fused_cfg, fused[0], actors, bodies, batch.clone()).values())
+        q_fused = sum(o["loss_qvalue"] for o in group_losses(fused_cfg, fused[0], actors, batch.clone()).values())
         theirs = {k[-2:]: v for k, v in r.qvalue_network_params.items(True, True) if k[-3] == "params"}
         names = list(dict(f.critics.named_parameters()))
         g_ref = torch.autograd.grad(q_ref, [theirs[tuple(k.split(".")[-2:])] for k in names])
