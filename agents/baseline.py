@@ -24,6 +24,13 @@ class BaselineSynergy(Policy):
         check_settings(SynergyConfig, synergy, "baseline")
         self.synergy = SynergyConfig(**synergy) if synergy else None  # None: the episode's own TaskConfig.synergy
 
+    def check(self, action_map) -> None:
+        """The synergy makes one attempt: episodes of several are refused, never run as one."""
+        attempts = action_map.config.episode_action.attempts
+        if attempts != 1:
+            raise ValueError(f"the baseline synergy makes one grasp attempt, not episode_action.attempts = {attempts}; "
+                             f"the synergy with re-grasps is the grasp_variant policy with its default settings")
+
     def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
         """Descend over the centre, close, lift to the top of the height range."""
         task.run_synergy(self.synergy)

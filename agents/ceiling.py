@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,21 @@ def held_out_choice(stack: np.ndarray, order: np.ndarray | None = None) -> np.nd
     others = (stack.sum(axis=2, keepdims=True) - stack)[order]  # successes on the other repetitions, in tie order
     pick = order[np.argmax(others, axis=0)]  # objects × repeats: the chosen variant
     return np.take_along_axis(stack, pick[None], axis=0)[0]
+
+
+def independent_tries(outcomes: np.ndarray, tries: int = 2) -> np.ndarray:
+    """Per object, the success of ``tries`` attempts of the same grasp if they were independent repetitions: the
+    mean, over every set of ``tries`` distinct repetitions of the object, of whether any of them succeeded
+    (unbiased for 1 − (1 − p)^tries, p the object's success rate).  ``outcomes``: objects × repeats of 0/1.
+
+    It says what re-grasping after a failed attempt could be worth if a retry were another draw of the
+    episode's luck (the object put back, the grasp replanned); a real retry starts from wherever the failure
+    left the object."""
+    n_rep = outcomes.shape[1]
+    if not 1 <= tries <= n_rep:
+        raise ValueError(f"tries must be between 1 and the {n_rep} repetitions, got {tries}")
+    sets = list(itertools.combinations(range(n_rep), tries))
+    return np.mean([outcomes[:, list(c)].max(axis=1) for c in sets], axis=0)
 
 
 def held_out_summary(stack: np.ndarray, best: SuccessTable) -> dict:

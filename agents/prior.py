@@ -1,9 +1,9 @@
-"""Prior data: recorded one-decision episodes as transitions that a learner samples beside its own.
+"""Prior data: recorded per-episode decisions as transitions that a learner samples beside its own.
 
 An evaluation in the per-episode action mode (``TaskConfig(action_mode="episode")``, e.g. every variant of
-``multifinger ceiling --split train``) records each episode as one transition: the observation at the
-decision (in the ``full`` observation layout), the action, and the state that Eq. 9 is computed from
-(:meth:`multifinger.task.PickPlaceTask.run_protocol`).  :func:`build_prior` turns such records into a
+``multifinger ceiling --split train``) records each decision of an episode (one per grasp attempt) as one
+transition: the observation at the decision (in the ``full`` observation layout), the action, and the state
+that Eq. 9 is computed from (:meth:`multifinger.task.PickPlaceTask.run_protocol`).  :func:`build_prior` turns such records into a
 TorchRL-ready ``TensorDict`` — ``observation``, ``action`` and ``next`` (``observation``, ``reward``,
 ``tip_proximity`` (each finger's distance term of Eq. 9, for decomposed team rewards), ``done``, ``terminated``,
 ``truncated``) — with the reward a *given* training recipe would have paid:
@@ -29,7 +29,7 @@ from multifinger.config import apply_overrides
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
-from multifinger.task import ObservationLayout, TaskConfig, success_reward
+from multifinger.task import ObservationLayout, TaskConfig, record_decisions, success_reward
 
 PRIOR_META = "prior.json"
 
@@ -38,8 +38,11 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
     """The transitions of the per-episode records in ``record_files``, for training episodes of ``task``.
 
     ``task`` must use the per-episode action map and a training mode whose episode ends with the protocol's
-    place (the reward of a recorded episode is Eq. 9 after the lift plus ``success_bonus`` on success, which
-    is what a ``place``-mode training episode pays).
+    place (the reward of a recorded decision is Eq. 9 after its lift, plus ``success_bonus`` on the last
+    decision of a successful episode, which is what a ``place``-mode training episode pays).  Records of
+    several attempts per episode give one transition per attempt made, each leading to the next attempt's
+    observation, the last one ending the episode; they must have been made with the recipe's number of
+    attempts.
     """
     from tensordict import TensorDict
 
@@ -48,53 +51,71 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
                          f"not {task.action_mode!r}")
     train_ids = {e.object_id for e in load_split("train")}
     target, target_map = ObservationLayout.of(task), make_action_map(task)
-    obs, act, rew, tips = [], [], [], []
-    meta = {"files": [], "episodes": 0, "successes": 0, "outside_action_range": 0}
+    attempts = task.episode_action.attempts
+    obs, nxt, act, rew, tips, last = [], [], [], [], [], []
+    meta = {"files": [], "episodes": 0, "transitions": 0, "successes": 0, "outside_action_range": 0}
     slots: dict[str, tuple[list[int], list[str]]] = {}  # recorded layout -> (its slots of the recipe's layout, its names)
     for path in record_files:
         recs = read_records(path)
         if not recs:
             raise ValueError(f"{path} holds no episode records")
         meta["files"].append(str(path))
-        recorded_map = _recorded_map(Path(path), task)
+        recorded = _recorded_config(Path(path))
+        recorded_map = None if recorded is None or _same_map(recorded, task) else make_action_map(recorded)
         for r in recs:
             if r["object_id"] not in train_ids:
                 raise ValueError(f"{path}: object {r['object_id']} is not a train object (prior data come from the "
                                  f"train split only)")
-            tr = r.get("transition")
-            if tr is None:
+            decisions = record_decisions(r)
+            if not decisions:
                 raise ValueError(f"{path}: episode of object {r['object_id']} has no transition (expected records of "
                                  f"the per-episode action mode)")
-            if tr["layout"] not in slots:
-                slots[tr["layout"]] = _layout_slots(tr["layout"], target)
-            o = np.asarray(tr["observation"], np.float64)
-            if len(o) != len(slots[tr["layout"]][1]):
-                raise ValueError(f"a recorded {tr['layout']!r} observation has {len(o)} values, expected "
-                                 f"{len(slots[tr['layout']][1])}")
-            a = np.asarray(tr["action"], np.float32)
-            if recorded_map is not None:  # the same grasp parameters in the recipe's own action map
-                try:
-                    a = target_map.to_action(*recorded_map.parameters(a))
-                except ValueError:  # a grasp that the recipe's map cannot express is not its data
-                    meta["outside_action_range"] += 1
-                    continue
-            obs.append(o[slots[tr["layout"]][0]])
-            act.append(a)
-            eq9 = reward_terms(np.asarray(tr["tip_positions_m"]), np.asarray(tr["object_centre_m"]),
-                               float(tr["lift_height_m"]), task.reward)
-            rew.append(eq9.total + success_reward(task, bool(r["success"])))
-            tips.append(eq9.tip_proximity)
+            made = recorded.episode_action.attempts if recorded is not None else (1 if "transition" in r else None)
+            if (made is not None and made != attempts) or len(decisions) > attempts:
+                raise ValueError(f"{path}: episodes recorded with {made or 'several'} grasp attempt(s) each; the recipe "
+                                 f"makes {attempts} (episode_action.attempts)")
+            steps = []
+            for d in decisions:
+                if d["layout"] not in slots:
+                    slots[d["layout"]] = _layout_slots(d["layout"], target)
+                o = np.asarray(d["observation"], np.float64)
+                if len(o) != len(slots[d["layout"]][1]):
+                    raise ValueError(f"a recorded {d['layout']!r} observation has {len(o)} values, expected "
+                                     f"{len(slots[d['layout']][1])}")
+                a = np.asarray(d["action"], np.float32)
+                if recorded_map is not None:  # the same grasp parameters in the recipe's own action map
+                    try:
+                        a = target_map.to_action(*recorded_map.parameters(a))
+                    except ValueError:  # a grasp that the recipe's map cannot express is not its data
+                        break
+                eq9 = reward_terms(np.asarray(d["tip_positions_m"]), np.asarray(d["object_centre_m"]),
+                                   float(d["lift_height_m"]), task.reward)
+                steps.append((o[slots[d["layout"]][0]], a, eq9))
+            if len(steps) < len(decisions):  # one decision the recipe cannot express: the whole episode is left out
+                meta["outside_action_range"] += 1
+                continue
+            for k, (o, a, eq9) in enumerate(steps):
+                end = k == len(steps) - 1
+                obs.append(o)
+                nxt.append(o if end else steps[k + 1][0])  # an episode's end: the next observation is never used
+                act.append(a)
+                rew.append(eq9.total + (success_reward(task, bool(r["success"])) if end else 0.0))
+                tips.append(eq9.tip_proximity)
+                last.append(end)
+            meta["episodes"] += 1
             meta["successes"] += int(r["success"])
     n = len(obs)
-    meta["episodes"] = n
+    meta["transitions"] = n
     if n == 0:
         raise ValueError("no episode records given")
-    o = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
-    ones = torch.ones(n, 1, dtype=torch.bool)
-    td = TensorDict({"observation": o, "action": torch.as_tensor(np.asarray(act), dtype=torch.float32),
-                     "next": {"observation": o.clone(), "reward": torch.as_tensor(rew, dtype=torch.float32)[:, None],
+    done = torch.as_tensor(last, dtype=torch.bool)[:, None]
+    td = TensorDict({"observation": torch.as_tensor(np.asarray(obs), dtype=torch.float32),
+                     "action": torch.as_tensor(np.asarray(act), dtype=torch.float32),
+                     "next": {"observation": torch.as_tensor(np.asarray(nxt), dtype=torch.float32),
+                              "reward": torch.as_tensor(rew, dtype=torch.float32)[:, None],
                               "tip_proximity": torch.as_tensor(np.asarray(tips), dtype=torch.float32),
-                              "done": ones, "terminated": ones.clone(), "truncated": ~ones}}, batch_size=[n])
+                              "done": done, "terminated": done.clone(), "truncated": torch.zeros_like(done)}},
+                    batch_size=[n])
     return td, meta
 
 
@@ -112,16 +133,19 @@ def prior_transitions(prior_data: str | Path, task: TaskConfig):
     return build_prior(files, task)[0]
 
 
-def _recorded_map(record_file: Path, task: TaskConfig):
-    """The per-episode action map that ``record_file``'s episodes acted in, when it differs from ``task``'s (its
-    evaluation's ``meta.json`` names the episode settings); ``None`` when they are the same or nothing is recorded."""
+def _recorded_config(record_file: Path) -> TaskConfig | None:
+    """The episode settings that ``record_file``'s episodes ran with (its evaluation's ``meta.json``), or ``None``
+    when nothing is recorded."""
     meta = record_file.parent / "meta.json"
     if not meta.exists():
         return None
-    recorded = apply_overrides(TaskConfig(), json.loads(meta.read_text())["spec"].get("task_overrides", {}))
-    same = all(getattr(recorded, k) == getattr(task, k) for k in ("synergy", "episode_action")) and \
+    return apply_overrides(TaskConfig(), json.loads(meta.read_text())["spec"].get("task_overrides", {}))
+
+
+def _same_map(recorded: TaskConfig, task: TaskConfig) -> bool:
+    """Whether a recorded action means the same grasp in ``task``'s per-episode action map."""
+    return all(getattr(recorded, k) == getattr(task, k) for k in ("synergy", "episode_action")) and \
         recorded.scene.gripper == task.scene.gripper
-    return None if same else make_action_map(recorded)
 
 
 def _layout_slots(kind: str, target: ObservationLayout) -> tuple[list[int], list[str]]:

@@ -644,16 +644,19 @@ def _episode_action_map(ev: Evaluation):
 
 
 def run_decisions(ev: Evaluation, records: list[dict]) -> list[tuple[int, np.ndarray]]:
-    """``(object id, grasp parameters)`` of the episodes of one run that record their decision: yaw offset (rad),
-    palm reach (m), closing time (s) and the four finger commands (rad), from the action map of ``ev``'s settings."""
-    decided = [r for r in records if r.get("transition") is not None]
+    """``(object id, grasp parameters)`` of the episodes of one run that record their decisions (the first attempt's
+    with several): yaw offset (rad), palm reach (m), closing time (s) and the four finger commands (rad), from the
+    action map of ``ev``'s settings."""
+    from multifinger.task import record_decisions
+
+    decided = [(r, record_decisions(r)[0]) for r in records if record_decisions(r)]
     if not decided:
         return []
     amap = _episode_action_map(ev)
     out = []
-    for r in decided:
+    for r, first in decided:
         try:
-            a = amap.validate(r["transition"].get("action"))
+            a = amap.validate(first.get("action"))
         except ValueError as exc:
             raise ValueError(f"{ev.folder / 'episodes.jsonl'}: the episode of object {r['object_id']}, repetition "
                              f"{r.get('repeat')}: {exc}") from None

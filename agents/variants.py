@@ -73,8 +73,9 @@ class GraspVariantPolicy(Policy):
         self.variant = GraspVariant(**{"name": "variant", **variant})
 
     def grasp(self, task: PickPlaceTask, rng: np.random.Generator) -> None:
-        """One step of the per-episode map with the variant's action."""
-        task.step(self.variant.action(task))
+        """The variant's action in the per-episode map, at every attempt (its yaw from that attempt's plan)."""
+        while not task.should_freeze():
+            task.step(self.variant.action(task))
 
 # The grid (ours).  Around the synergy (F = 0.2, 8 cm, 1 s, the best grasp's yaw): the closing command over
 # the upper half of its range, where a firmer close holds more objects; a longer close; the palm 2 cm lower
@@ -105,7 +106,7 @@ class Grid:
 
     name: str
     variants: tuple[GraspVariant, ...]
-    episode_action: tuple[tuple[str, float], ...] = ()
+    episode_action: tuple[tuple[str, float | int], ...] = ()
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]
@@ -137,4 +138,7 @@ GRIDS: dict[str, Grid] = {
     "default": Grid("default", DEFAULT_GRID),
     "longer-closes": Grid("longer-closes", LONGER_CLOSES,
                           (("centre_close_time_s", 2.0), ("reach_range_m", 0.04))),
+    # the default grid with a re-grasp: an attempt that leaves the object below the freeze height is followed by
+    # a second one with the same grasp parameters on a new plan (EpisodeMap); the synergy row is the synergy retried
+    "retry": Grid("retry", DEFAULT_GRID, (("attempts", 2),)),
 }

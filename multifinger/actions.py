@@ -149,8 +149,12 @@ class EpisodeActionConfig:
     finger_range_rad: float = 0.2  # ours: F = 0.2 ± 0.2
     centre_close_time_s: float | None = None  # ours: closing time at a2 = 0; None = the synergy's
     centre_commands_rad: tuple[float, float, float, float] | None = None  # ours: F_i at a = 0; None = the synergy's F
+    attempts: int = 1  # ours (the paper's synergy makes one): decisions per episode; after an attempt that leaves
+    #                    the object below the freeze height, let go, look again, plan again, decide again
 
     def __post_init__(self) -> None:
+        if isinstance(self.attempts, bool) or not isinstance(self.attempts, int) or self.attempts < 1:
+            raise ValueError(f"EpisodeActionConfig.attempts must be an integer >= 1, got {self.attempts!r}")
         for name in ("yaw_range_rad", "reach_range_m", "close_time_log2_range", "finger_range_rad"):
             v = getattr(self, name)
             _finite("EpisodeActionConfig", name, v)
@@ -184,8 +188,15 @@ class ActionMap:
         return len(self.names)
 
     def steps_per_episode(self) -> int:
-        """Agent steps in one episode."""
+        """Agent steps in one episode (at most)."""
         return self.config.max_steps
+
+    def episode_over(self, task: "PickPlaceTask") -> bool:
+        """Whether the episode's agent steps are over after the step just taken: the step budget is spent."""
+        return task.t >= self.steps_per_episode()
+
+    def between_steps(self, task: "PickPlaceTask") -> None:
+        """What the scene does after a step when the episode goes on (nothing: the next step continues from here)."""
 
     def validate(self, action) -> np.ndarray:
         """The action as float64, clipped to [-1, 1]; a wrong shape or a non-finite value raises."""
@@ -307,14 +318,28 @@ class ResidualMap(AbsoluteMap):
 
 
 class EpisodeMap(ActionMap):
-    """One decision per episode: the synergy's parameters, executed by the scripted descend–close–lift."""
+    """One decision per grasp attempt: the synergy's parameters, executed by the scripted descend–close–lift.
+
+    With ``EpisodeActionConfig.attempts`` = 1 (the default) an episode is one decision.  With more, an attempt
+    after which the object is below the freeze height (``TaskConfig.freeze_lift_m``) is followed by a re-grasp
+    (:meth:`multifinger.task.PickPlaceTask.look_again`: let go, back to the capture pose, a new image and plan)
+    and another decision, until an attempt holds the object up or the attempts are spent.
+    """
 
     mode = "episode"
     names = ("yaw", "reach", "close_time") + tuple(f"f{i}" for i in range(NUM_FINGERS))
 
     def steps_per_episode(self) -> int:
-        """One agent step: the whole grasp phase."""
-        return 1
+        """One agent step per attempt: each is a whole grasp phase."""
+        return self.config.episode_action.attempts
+
+    def episode_over(self, task: "PickPlaceTask") -> bool:
+        """Over once an attempt holds the object at the freeze height, or the attempts are spent."""
+        return task.lifted_to_freeze() or task.t >= self.steps_per_episode()
+
+    def between_steps(self, task: "PickPlaceTask") -> None:
+        """After a failed attempt: let go, look and plan again (the next decision sees the new plan)."""
+        task.look_again()
 
     def grasp_parameters(self, task: "PickPlaceTask", a: np.ndarray) -> tuple[float, SynergyConfig, np.ndarray]:
         """(wrist yaw rad, the synergy's height and time, per-finger commands rad) of a validated action."""

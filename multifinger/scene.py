@@ -205,14 +205,25 @@ class GraspScene:
         pb.resetBasePositionAndOrientation(body, [xy[0], xy[1], z], quat, physicsClientId=self.client)
         self.object_body, self.object_entry = body, entry
         self.advance(cfg.settle_time_s, check=False)
-        calm = 0  # consecutive 0.1 s samples at rest: a rocking object passes through rest momentarily
-        while self.sim_time_s < cfg.settle_max_time_s - 1e-9 and calm < 5:
-            calm = calm + 1 if self._object_at_rest() else 0
-            self.advance(0.1, check=False)
+        self._wait_for_rest(cfg.settle_max_time_s, check=False)
         self._check_divergence()
         self.rest_height_m = float(self.object_state().position_m[2])
         self.initial_object_state = self.object_state()
         return self.initial_object_state
+
+    def settle_object(self, max_time_s: float) -> None:
+        """Simulate until the object is at rest (at most ``max_time_s``); its height there becomes the rest height
+        that :meth:`lift_height_m` measures from (a re-grasp after the object was let go)."""
+        self._wait_for_rest(self.sim_time_s + max_time_s)
+        self.rest_height_m = float(self.object_state().position_m[2])
+
+    def _wait_for_rest(self, until_s: float, check: bool = True) -> None:
+        """Advance in 0.1 s samples until the object was at rest in 5 consecutive ones or the simulated time
+        reaches ``until_s``."""
+        calm = 0  # consecutive 0.1 s samples at rest: a rocking object passes through rest momentarily
+        while self.sim_time_s < until_s - 1e-9 and calm < 5:
+            calm = calm + 1 if self._object_at_rest() else 0
+            self.advance(0.1, check=check)
 
     # ------------------------------------------------------------------ commands
     def command_wrist(self, x_m: float, y_m: float, h_m: float, yaw_rad: float, speed_mps: float | None = None) -> None:

@@ -34,6 +34,8 @@ KT_CLIP = 200.0  # ours: |κ|, |τ| clipped to 200 1/m in observations (τ spike
 
 
 PHYSICS_ERROR = "physics_error"  # the failure reason of an episode ended by a physics divergence
+RELEASE_S = 0.7  # ours: fingers open at the release command this long to let go (the place's release, too)
+REST_MAX_S = 1.5  # ours: at most this long for a let-go object to come to rest before a re-grasp looks again
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,9 @@ class TaskConfig:
             raise ValueError(f"observation must be one of {list(OBSERVATIONS)}, got {self.observation!r}")
         if self.planner not in ("ggcnn", "geometric"):
             raise ValueError(f"planner must be 'ggcnn' or 'geometric', got {self.planner!r}")
+        if self.episode_action.attempts != 1 and self.action_mode != "episode":
+            raise ValueError(f"episode_action.attempts = {self.episode_action.attempts} counts the decisions of the "
+                             f"per-episode action map and needs action_mode 'episode', not {self.action_mode!r}")
 
 
 OBSERVATIONS = ("paper", "full")
@@ -222,7 +227,7 @@ class PickPlaceTask:
         self.grasps: list = []
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
         self.max_lift_m = 0.0
-        self.transition: dict | None = None  # the one decision of a per-episode action map, for the record
+        self.decisions: list[dict] = []  # each decision of a per-episode action map (one per attempt), for the record
         self.action_map = make_action_map(self.config)
         self.steps_per_episode = self.action_map.steps_per_episode()
 
@@ -243,9 +248,19 @@ class PickPlaceTask:
     def reset(self, object_id: int, seed: int | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
         sc, clock = self.scene, time.perf_counter
-        self.t, self.max_lift_m, self.grasps, self.transition = 0, 0.0, [], None
+        self.t, self.max_lift_m, self.grasps, self.decisions = 0, 0.0, [], []
         t0 = clock()
         sc.reset(object_id, seed=seed)
+        t1 = clock()
+        look = self._look_and_plan()
+        # wall-clock of the reset's phases (for `multifinger bench episode`; nothing in an episode reads them)
+        self.reset_phase_s = {"build": sc.build_s, "settle": t1 - t0 - sc.build_s, **look}
+        return self.observation(), self.info()
+
+    def _look_and_plan(self) -> dict:
+        """From the capture pose: one image, the plan, the wrist to the action map's start pose; returns the
+        wall-clock of each part."""
+        sc, clock = self.scene, time.perf_counter
         t1 = clock()
         self.frame = sc.capture()
         t2 = clock()
@@ -257,10 +272,20 @@ class PickPlaceTask:
         gx, gy, yaw = self.action_map.start_pose(self)
         self.wrist_xy = (float(gx), float(gy))
         sc.move_wrist(gx, gy, self.config.scene.wrist_height_max_m, yaw, timeout_s=3.0)
-        # wall-clock of the reset's phases (for `multifinger bench episode`; nothing in an episode reads them)
-        self.reset_phase_s = {"build": sc.build_s, "settle": t1 - t0 - sc.build_s, "capture": t2 - t1,
-                              "plan": t3 - t2, "approach": clock() - t3}
-        return self.observation(), self.info()
+        return {"capture": t2 - t1, "plan": t3 - t2, "approach": clock() - t3}
+
+    def look_again(self) -> None:
+        """A re-grasp after a failed attempt (ours): open the fingers wide to let go, wait for the object to come to
+        rest (its height there becomes the rest height that the lift is measured from), back to the capture pose
+        with the fingers at rest, then a new image, plan and start pose, as at the reset."""
+        sc = self.scene
+        sc.command_fingers([self.config.release_command_rad] * NUM_FINGERS)
+        sc.advance(RELEASE_S)
+        x, y = sc.config.pick_centre_m
+        sc.command_fingers([0.0] * NUM_FINGERS)
+        sc.move_wrist(x, y, sc.config.capture_height_m, 0.0, timeout_s=3.0)
+        sc.settle_object(max_time_s=REST_MAX_S)
+        self._look_and_plan()
 
     def apply_command(self, h_m: float, phi_rad: float, fingers, duration_s: float | None = None,
                       speed_mps: float | None = None) -> None:
@@ -273,23 +298,30 @@ class PickPlaceTask:
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply one normalised action through the action map; returns (obs, reward, terminated, truncated, info)."""
         a = self.action_map.validate(action)
-        if self.steps_per_episode == 1:  # a one-decision episode: keep the decision for the episode's record
-            self.transition = {"observation": [float(v) for v in self.observation()], "action": [float(v) for v in a]}
+        decision = self.config.action_mode == "episode"  # a grasp decision: kept for the episode's record
+        if decision:
+            self.decisions.append({"observation": [float(v) for v in self.observation()], "action": [float(v) for v in a]})
         self.action_map.apply(self, a)
         self.t += 1
-        if self.transition is not None:  # what Eq. 9 needs, so any reward setting can be recomputed from the record
-            self.transition.update(tip_positions_m=self.scene.tip_positions().tolist(),
-                                   object_centre_m=self.scene.object_state().centre_m.tolist(),
-                                   lift_height_m=self.scene.lift_height_m())
+        if decision:  # what Eq. 9 needs, so any reward setting can be recomputed from the record
+            self.decisions[-1].update(tip_positions_m=self.scene.tip_positions().tolist(),
+                                      object_centre_m=self.scene.object_state().centre_m.tolist(),
+                                      lift_height_m=self.scene.lift_height_m())
         terms = self.reward_terms()
-        truncated = self.t >= self.steps_per_episode
+        truncated = self.action_map.episode_over(self)
         info = self.info()
         info["tip_proximity"] = list(terms.tip_proximity)  # each finger's distance term of Eq. 9 (decomposed rewards)
+        if not truncated:
+            self.action_map.between_steps(self)
         return self.observation(), float(terms.total), False, truncated, info
+
+    def lifted_to_freeze(self) -> bool:
+        """Whether the object is at least ``freeze_lift_m`` (5 cm) above its rest height."""
+        return self.scene.lift_height_m() >= self.config.freeze_lift_m
 
     def should_freeze(self) -> bool:
         """The paper's test-time freeze rule: object 5 cm up, or the step budget spent."""
-        return self.scene.lift_height_m() >= self.config.freeze_lift_m or self.t >= self.steps_per_episode
+        return self.lifted_to_freeze() or self.t >= self.steps_per_episode
 
     # ------------------------------------------------------------------ observation and reward
     def observation(self) -> np.ndarray:
@@ -356,10 +388,11 @@ class PickPlaceTask:
         ``grasp_phase`` runs until the action is frozen (a scripted synergy, or a policy stepping
         :meth:`step` until :meth:`should_freeze`).  A physics divergence anywhere — reset, grasp phase or
         place — ends the episode with reason :data:`PHYSICS_ERROR` (message in ``"error"``).  The record's
-        fields depend only on (config, object, seed, policy): the scene is rebuilt at every reset.  With a
-        one-step action map (``episode``) the record also holds the episode as one transition
-        (``"transition"``: the observation, the action, and the tips, object centre and lift that Eq. 9 is
-        computed from), so recorded episodes serve as prior data for any reward setting.
+        fields depend only on (config, object, seed, policy): the scene is rebuilt at every reset.  With the
+        per-episode action map (``episode``) the record also holds each decision as a transition (the
+        observation, the action, and the tips, object centre and lift that Eq. 9 is computed from), so recorded
+        episodes serve as prior data for any reward setting: ``"transition"`` with one attempt per episode,
+        ``"transitions"`` (one per attempt made, in order) with more.
         """
         error = ""
         try:
@@ -377,8 +410,12 @@ class PickPlaceTask:
         rec = {"object_id": int(object_id), "seed": int(seed), "success": bool(success), "reason": reason,
                "error": error, "max_lift_m": float(self.max_lift_m), "final_object_position_m": final,
                "agent_steps": int(self.t), "num_grasps": len(self.grasps), "sim_time_s": round(self.scene.sim_time_s, 3)}
-        if self.transition is not None:  # per-episode action maps: the episode as one transition (prior data)
-            rec["transition"] = {"layout": self.layout.kind, **self.transition}
+        if self.decisions:  # per-episode action maps: each decision as a transition (prior data)
+            tr = [{"layout": self.layout.kind, **d} for d in self.decisions]
+            if self.steps_per_episode == 1:
+                rec["transition"] = tr[0]
+            else:
+                rec["transitions"] = tr
         return rec
 
     def finish(self) -> tuple[bool, str, str]:
@@ -412,7 +449,7 @@ class PickPlaceTask:
         release_h = float(np.clip(grip_h + cfg.release_clearance_m, sc.config.wrist_height_min_m, cfg.carry_height_m))
         sc.move_wrist(tx, ty, release_h, yaw, timeout_s=4.0, speed_mps=v)
         sc.command_fingers([cfg.release_command_rad] * NUM_FINGERS)
-        sc.advance(0.7)
+        sc.advance(RELEASE_S)
         sc.move_wrist(tx, ty, cfg.carry_height_m, yaw, timeout_s=3.0)
         sc.advance(cfg.settle_after_release_s)
         return judge_success(
@@ -426,6 +463,14 @@ class PickPlaceTask:
             target_half_size=sc.config.target_half_size_m,
             lifted_min_m=cfg.lifted_min_m,
         )
+
+
+def record_decisions(record: dict) -> list[dict]:
+    """The decisions (transitions) that an episode's record holds, in order: none for a per-step policy, one for a
+    one-attempt episode of the per-episode map, one per attempt made with more (:meth:`PickPlaceTask.run_protocol`)."""
+    if record.get("transition") is not None:
+        return [record["transition"]]
+    return list(record.get("transitions") or [])
 
 
 def success_reward(config: TaskConfig, success: bool) -> float:

@@ -5,7 +5,9 @@ protocol with ``multifinger ceiling --variants ... --repeats 5``), this prints e
 ceiling over them (the share of episodes in which any of them succeeds) and the held-out per-object choice
 (:func:`agents.ceiling.held_out_choice`: for each object and repetition, the variant that succeeded most often
 on that object's other repetitions), with 95 % CIs over objects and the choice's paired difference from the
-best single variant.  The last line is one JSON object with the same figures.
+best single variant, and each variant's success with two tries as if they were independent repetitions
+(:func:`agents.ceiling.independent_tries`: what a re-grasp after a failure could be worth).  The last line
+is one JSON object with the same figures.
 
     python scripts/ceiling_luck.py results/grasp-ceiling/test-x5/variants/F0.4_2s \\
         results/grasp-ceiling/test-x5/variants/F0.4-0.2_2s_axis
@@ -22,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.ceiling import held_out_summary  # noqa: E402
+from agents.ceiling import held_out_summary, independent_tries  # noqa: E402
 from multifinger.stats import bootstrap_ci, fmt_ci, fmt_diff, fmt_pct, read_records, success_table  # noqa: E402
 
 
@@ -41,13 +43,16 @@ def main(argv: list[str] | None = None) -> int:
     stack = np.stack([t.success for t in tables.values()])
     best = max(tables, key=lambda n: tables[n].success.mean())
     some, held = stack.max(axis=0), held_out_summary(stack, tables[best])
+    two = {n: independent_tries(t.success, 2) for n, t in tables.items()}
     out = {"variants": {n: float(t.success.mean()) for n, t in tables.items()},
+           "two_tries": {n: float(v.mean()) for n, v in two.items()},
            "ceiling": float(some.mean()), "ceiling_ci95": list(bootstrap_ci(some)),
            "held_out_choice": held["mean_success"], "held_out_choice_ci95": held["ci95"],
            "held_out_minus_best": held["minus_best_fixed"],
            "objects": len(first.object_ids), "repeats": int(stack.shape[2])}
     for n, t in tables.items():
-        print(f"{n}: {fmt_pct(t.success.mean())} % {fmt_ci(bootstrap_ci(t.success))}")
+        print(f"{n}: {fmt_pct(t.success.mean())} % {fmt_ci(bootstrap_ci(t.success))}; two independent tries "
+              f"{fmt_pct(two[n].mean())} % {fmt_ci(bootstrap_ci(two[n][:, None]))}")
     print(f"ceiling (any of them succeeds): {fmt_pct(out['ceiling'])} % {fmt_ci(out['ceiling_ci95'])}")
     print(f"held-out per-object choice: {fmt_pct(out['held_out_choice'])} % {fmt_ci(out['held_out_choice_ci95'])}, "
           f"{fmt_diff(out['held_out_minus_best'])} points over {best}")

@@ -56,8 +56,8 @@ def test_every_grid_variant_is_an_action_of_its_map(name):
         assert close_time == pytest.approx(syn.close_time_s if v.close_time_s is None else v.close_time_s, rel=1e-6)
         want = v.commands or (syn.close_command_rad if v.close_command_rad is None else v.close_command_rad,) * 4
         np.testing.assert_allclose(f, want, atol=1e-7)
-    # the longer closes lie outside the default map: the grid's own settings are what makes them actions
-    if g.episode_action:
+    # the longer closes lie outside the default map: the grid's own range settings are what makes them actions
+    if set(dict(g.episode_action)) - {"attempts"}:
         with pytest.raises(ValueError, match="outside the map's range"):
             for v in g.variants:
                 v.action(_Task([0.3]))
@@ -130,6 +130,19 @@ def test_held_out_choice_finds_per_object_winners_and_not_luck():
     assert held_out_choice(luck).tolist() == [[0, 0, 0]]
     with pytest.raises(ValueError, match="2 repetitions"):
         held_out_choice(np.zeros((2, 3, 1)))
+
+
+def test_independent_tries_counts_pairs_of_repetitions():
+    from agents.ceiling import independent_tries
+
+    # objects × repeats. Object 0 won 1 of 3: of the pairs (0,1) (0,2) (1,2) two contain the win → 2/3 (not the
+    # plug-in 1 − (1 − 1/3)² = 5/9); object 1 always wins, object 2 never
+    out = np.array([[1, 0, 0], [1, 1, 1], [0, 0, 0]], dtype=float)
+    assert independent_tries(out, 2).tolist() == pytest.approx([2 / 3, 1.0, 0.0])
+    assert independent_tries(out, 1).tolist() == pytest.approx(out.mean(axis=1).tolist())
+    assert independent_tries(out, 3).tolist() == [1.0, 1.0, 0.0]
+    with pytest.raises(ValueError, match="tries"):
+        independent_tries(out, 4)
 
 
 def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):

@@ -1,0 +1,111 @@
+"""Re-grasps: the per-episode action map with several grasp attempts per episode."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from agents.evaluation import run_episode
+from agents.prior import build_prior
+from agents.registry import make_policy
+from envs.core import EpisodeDriver
+from multifinger.actions import EpisodeActionConfig, make_action_map
+from multifinger.objects import load_split
+from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig, record_decisions
+
+ONE = TaskConfig(action_mode="episode", observation="full")
+TWO = dataclasses.replace(ONE, episode_action=EpisodeActionConfig(attempts=2))
+OPEN_HAND = [0.0, 0.0, 0.0, -1.0, -1.0, -1.0, -1.0]  # F = 0 on every finger: the hand never closes, nothing is held
+TRAIN_ID = load_split("train")[0].object_id
+HELD = (54, 2537264055)  # a train object and seed on which the synergy held and placed in all 5 recorded repetitions
+
+
+def test_attempts_belong_to_the_episode_map():
+    with pytest.raises(ValueError, match="attempts = 2 .* needs action_mode 'episode'"):
+        TaskConfig(episode_action=EpisodeActionConfig(attempts=2))
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="attempts must be an integer"):
+            EpisodeActionConfig(attempts=bad)
+    with pytest.raises(ValueError, match="one grasp attempt"):
+        make_policy("baseline").check(make_action_map(TWO))
+    make_policy("baseline").check(make_action_map(ONE))  # one attempt: the paper's synergy
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """(object, seed, action) → the records of the same episode with one and with two attempts."""
+    out = {}
+    for cfg in (ONE, TWO):
+        task = PickPlaceTask(cfg)
+        for name, (oid, seed), action in (("open", (TRAIN_ID, 7), OPEN_HAND), ("held", HELD, [0.0] * 7)):
+            out[name, cfg.episode_action.attempts] = run_episode(task, make_policy("constant", action=action),
+                                                                 oid, 0, seed)
+        task.scene.close()
+    return out
+
+
+def _same_first_attempt(one: dict, two: dict) -> None:
+    a, b = one["transition"], record_decisions(two)[0]
+    assert a == b  # bit-identical: a second attempt changes nothing before it
+
+
+def test_a_failed_attempt_is_followed_by_a_second_decision(runs):
+    one, two = runs["open", 1], runs["open", 2]
+    assert "transitions" not in one and "transition" not in two
+    _same_first_attempt(one, two)
+    assert one["agent_steps"] == 1 and two["agent_steps"] == 2 and len(two["transitions"]) == 2
+    assert not two["success"] and two["reason"] == "not_lifted"
+    layout = ObservationLayout.of(TWO)
+    phase, height = layout.index("episode_phase"), layout.index("wrist_height")
+    first, second = (np.asarray(d["observation"]) for d in two["transitions"])
+    assert first[phase] == 0.0 and second[phase] == 0.5  # the policy knows which attempt it decides
+    # the second decision is taken where the first was: at the start pose over the new plan, at the top height
+    assert second[height] == pytest.approx(first[height], abs=5e-3)
+    assert two["sim_time_s"] > one["sim_time_s"] + 2.0  # let go, look again, a second descend-close-lift
+
+
+def test_an_attempt_that_holds_ends_the_decisions(runs):
+    one, two = runs["held", 1], runs["held", 2]
+    assert one["max_lift_m"] >= TWO.freeze_lift_m, "the synergy no longer lifts this object: choose another"
+    _same_first_attempt(one, two)
+    assert len(two["transitions"]) == 1
+    strip = lambda r: {k: v for k, v in r.items() if k not in ("transition", "transitions", "duration_s")}  # noqa: E731
+    assert strip(one) == strip(two)  # the same episode: held at the first attempt, then the same place
+
+
+def test_place_mode_pays_the_success_only_after_the_last_attempt():
+    d = EpisodeDriver(object_ids=[0], mode="place", task_config=TWO)
+    d.reset(np.random.default_rng(3))
+    _, _, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
+    assert not (terminated or truncated) and info["step"] == 1 and info["reason"] == ""
+    _, _, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
+    assert terminated and not truncated and info["reason"] == "not_lifted"
+    d.close()
+
+
+def test_prior_data_chain_the_attempts(runs, tmp_path):
+    """Two decisions give two transitions: the first leads to the second's observation and pays no success bonus."""
+    rec = runs["open", 2]
+    path = tmp_path / "episodes.jsonl"
+    held = runs["held", 2]
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(held) + "\n")
+    recipe = dataclasses.replace(TWO, success_bonus=10.0, reward=dataclasses.replace(TWO.reward, w1=0.0, w2=0.0,
+                                                                                        w3=0.0))
+    td, meta = build_prior([path], recipe)
+    assert meta["episodes"] == 2 and meta["transitions"] == 3 and td.batch_size == (3,)
+    first, second = rec["transitions"]
+    np.testing.assert_array_equal(td["observation"][0].numpy(), np.float32(first["observation"]))
+    np.testing.assert_array_equal(td["next", "observation"][0].numpy(), np.float32(second["observation"]))
+    np.testing.assert_array_equal(td["observation"][1].numpy(), np.float32(second["observation"]))
+    assert td["next", "done"][:, 0].tolist() == [False, True, True]
+    assert td["next", "reward"][:, 0].tolist() == [0.0, 0.0, 10.0 * held["success"]]
+    with pytest.raises(ValueError, match="recipe makes 1"):
+        build_prior([path], dataclasses.replace(recipe, episode_action=EpisodeActionConfig()))
+    one = tmp_path / "one" / "episodes.jsonl"
+    one.parent.mkdir()
+    one.write_text(json.dumps(runs["open", 1]) + "\n")
+    with pytest.raises(ValueError, match="recorded with 1 grasp attempt"):
+        build_prior([one], recipe)
