@@ -68,7 +68,8 @@ REPRODUCED += [(p.parent.parent.name.removesuffix("-60k"), str(p.parent.relative
 @pytest.mark.parametrize("recipe, run, seed, steps", REPRODUCED, ids=[r[1] for r in REPRODUCED])
 def test_a_recipe_builds_the_config_of_the_committed_run_it_reproduces(recipe, run, seed, steps, tmp_path):
     saved = json.loads((ROOT / "results" / run / "config.json").read_text())  # the earlier, flat layout
-    cfg = build_run_config(["--config", recipe, "--seed", str(seed), "--steps", str(steps), "--no-progress",
+    fused = ["--set", "loss=fused"] if run.startswith("multiagent-ablation/") else []  # the ablation ran with it
+    cfg = build_run_config(["--config", recipe, *fused, "--seed", str(seed), "--steps", str(steps), "--no-progress",
                             "--out", str(tmp_path)])
     built = _leaves(cfg.to_dict())
     recorded = _leaves(config_from_dict(type(cfg), saved).to_dict())
@@ -100,7 +101,8 @@ def test_the_old_flat_layout_is_read_with_its_settings_where_they_live_now():
         "action_mode": "residual", "observe_phase": True, "residual.h_range_m": 0.0, "residual.phi_range_rad": 0.0}
     w2 = json.loads((ROOT / "results/sac-variants/kt-cm-w2-dm/train/config.json").read_text())
     assert config_from_dict(SACConfig, w2).task.reward.w2 == 10.0  # reward_w2_per_m
-    masac = json.loads((ROOT / "results/multiagent-ablation/train_isac_unshared_seed1/config.json").read_text())
+    # an ISAC run's config.json as an earlier layout wrote it (a run of the multi-agent ablation before it was redone)
+    masac = json.loads((ROOT / "tests/data/isac-config-flat-layout.json").read_text())
     assert masac["phi_half_range_rad"] is None  # recorded as null by an earlier layout: not a MASAC setting
     m = config_from_dict(MASACConfig, masac)
     assert (m.algo, m.share_fingers, m.seed) == ("isac", False, 1)

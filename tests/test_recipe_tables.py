@@ -45,8 +45,8 @@ def test_multiagent_report_from_committed_records(results, capsys):
     assert (new / "table.json").read_text() == (ROOT / "results" / "multiagent-ablation" / "report" / "table.json").read_text()
     rows = _rows(new / "table.json")
     assert json.loads((new / "table.json").read_text())["reference"] == "sac_paper"
-    assert rows["masac_shared"]["success"] == pytest.approx(0.049, abs=5e-4)
-    assert "-1.1 [-2.8, +0.5]" in (new / "report.md").read_text()  # MASAC shared − SAC
+    assert rows["masac_shared"]["success"] == pytest.approx(0.062, abs=5e-4)
+    assert "+0.3 [-1.1, +1.7]" in (new / "report.md").read_text()  # MASAC shared − SAC
     assert not (results / "no-runs").exists()
 
 
