@@ -649,7 +649,7 @@ def run_decisions(ev: Evaluation, records: list[dict]) -> list[tuple[int, np.nda
     action map of ``ev``'s settings."""
     from multifinger.task import record_decisions
 
-    decided = [(r, record_decisions(r)[0]) for r in records if record_decisions(r)]
+    decided = [(r, d[0]) for r in records if (d := record_decisions(r))]
     if not decided:
         return []
     amap = _episode_action_map(ev)

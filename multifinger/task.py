@@ -223,6 +223,7 @@ class PickPlaceTask:
         self.obs_dim = self.layout.dim
         self._observe_heights = self.layout.kind == "full"  # read once: observation() runs every step
         self._observe_phase = "episode_phase" in self.layout.extras
+        self._records_decisions = self.config.action_mode == "episode"  # each step is a grasp decision to record
         self.t = 0
         self.grasps: list = []
         self.grasp_array = np.zeros((NUM_GRASPS, 4), np.float32)
@@ -275,9 +276,9 @@ class PickPlaceTask:
         return {"capture": t2 - t1, "plan": t3 - t2, "approach": clock() - t3}
 
     def look_again(self) -> None:
-        """A re-grasp after a failed attempt (ours): open the fingers wide to let go, wait for the object to come to
-        rest (its height there becomes the rest height that the lift is measured from), back to the capture pose
-        with the fingers at rest, then a new image, plan and start pose, as at the reset."""
+        """A re-grasp after a failed attempt (ours): open the fingers wide to let go, back to the capture pose with
+        the fingers at rest, wait for the object to come to rest (its height there becomes the rest height that the
+        lift is measured from), then a new image, plan and start pose, as at the reset."""
         sc = self.scene
         sc.command_fingers([self.config.release_command_rad] * NUM_FINGERS)
         sc.advance(RELEASE_S)
@@ -298,12 +299,11 @@ class PickPlaceTask:
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply one normalised action through the action map; returns (obs, reward, terminated, truncated, info)."""
         a = self.action_map.validate(action)
-        decision = self.config.action_mode == "episode"  # a grasp decision: kept for the episode's record
-        if decision:
+        if self._records_decisions:  # a grasp decision: kept for the episode's record
             self.decisions.append({"observation": [float(v) for v in self.observation()], "action": [float(v) for v in a]})
         self.action_map.apply(self, a)
         self.t += 1
-        if decision:  # what Eq. 9 needs, so any reward setting can be recomputed from the record
+        if self._records_decisions:  # what Eq. 9 needs, so any reward setting can be recomputed from the record
             self.decisions[-1].update(tip_positions_m=self.scene.tip_positions().tolist(),
                                       object_centre_m=self.scene.object_state().centre_m.tolist(),
                                       lift_height_m=self.scene.lift_height_m())
