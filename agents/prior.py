@@ -29,7 +29,7 @@ from multifinger.config import apply_overrides
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
-from multifinger.task import ObservationLayout, TaskConfig, record_decisions, success_reward
+from multifinger.task import ObservationLayout, TaskConfig, decision_reward, record_decisions, success_reward
 
 PRIOR_META = "prior.json"
 
@@ -38,11 +38,11 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
     """The transitions of the per-episode records in ``record_files``, for training episodes of ``task``.
 
     ``task`` must use the per-episode action map and a training mode whose episode ends with the protocol's
-    place (the reward of a recorded decision is Eq. 9 after its lift, plus ``success_bonus`` on the last
-    decision of a successful episode, which is what a ``place``-mode training episode pays).  Records of
-    several attempts per episode give one transition per attempt made, each leading to the next attempt's
-    observation, the last one ending the episode; they must have been made with the recipe's number of
-    attempts.
+    place (the reward of a recorded decision is what a ``place``-mode training episode pays: Eq. 9 after the
+    lift of the episode's last attempt, plus ``success_bonus`` if it succeeded, :func:`decision_reward`).
+    Records of several attempts per episode give one transition per attempt made, each leading to the next
+    attempt's observation (an attempt that another follows pays 0), the last one ending the episode; they must
+    have been made with the recipe's number of attempts.
     """
     from tensordict import TensorDict
 
@@ -96,6 +96,7 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
                 continue
             for k, (o, a, eq9) in enumerate(steps):
                 end = k == len(steps) - 1
+                eq9 = decision_reward(eq9, ends_episode=end)
                 obs.append(o)
                 nxt.append(o if end else steps[k + 1][0])  # an episode's end: the next observation is never used
                 act.append(a)

@@ -2,7 +2,8 @@
 # leaves the object below the freeze height (5 cm) is followed by letting go, the wrist back to the capture
 # pose, a new image and plan, and a second decision (task.episode_action.attempts; docs/learning.md, "Action
 # maps"). The prior data are the train-split ceiling's grid with two attempts (multifinger ceiling --grid retry
-# --split train --repeats 1), recorded with the same number of attempts. total_steps counts decisions, so no
+# --split train --repeats 1), recorded with the same number of attempts. Eq. 9 is paid once per episode, on
+# its last decision (an attempt that another follows pays 0). total_steps counts decisions, so no
 # run sees more than 400 training episodes (the paper's 2x10^4 steps of 50).
 algo: sac
 total_steps: 400

@@ -26,7 +26,7 @@ from multifinger.actions import (ACTION_MODES, EpisodeActionConfig, ResidualConf
                                  make_action_map, synergy_close_and_lift)
 from multifinger.config import SceneConfig
 from multifinger.gripper import NUM_FINGERS
-from multifinger.reward import RewardConfig, reward_terms
+from multifinger.reward import RewardConfig, RewardTerms, reward_terms
 from multifinger.scene import GraspScene, PhysicsDivergenceError
 
 NUM_GRASPS = 5  # paper Sec. IV-A: the top five GG-CNN grasps
@@ -307,8 +307,10 @@ class PickPlaceTask:
             self.decisions[-1].update(tip_positions_m=self.scene.tip_positions().tolist(),
                                       object_centre_m=self.scene.object_state().centre_m.tolist(),
                                       lift_height_m=self.scene.lift_height_m())
-        terms = self.reward_terms()
         truncated = self.action_map.episode_over(self)
+        terms = self.reward_terms()
+        if self._records_decisions:
+            terms = decision_reward(terms, ends_episode=truncated)
         info = self.info()
         info["tip_proximity"] = list(terms.tip_proximity)  # each finger's distance term of Eq. 9 (decomposed rewards)
         if not truncated:
@@ -471,6 +473,17 @@ def record_decisions(record: dict) -> list[dict]:
     if record.get("transition") is not None:
         return [record["transition"]]
     return list(record.get("transitions") or [])
+
+
+def decision_reward(terms: RewardTerms, ends_episode: bool) -> RewardTerms:
+    """What a decision of the per-episode action map is paid of Eq. 9's terms (ours): all of them on the decision
+    that ends the episode, none on an attempt that another attempt follows.  Eq. 9 is thus paid once per episode,
+    after the lift of the last attempt made, whatever the number of attempts.  (Paid after every attempt, its
+    distance term, about 19 of a successful episode's 23 with the paper's weights, would pay a failed first
+    attempt more than a success.)"""
+    if ends_episode:
+        return terms
+    return RewardTerms(proximity=0.0, lift=0.0, tip_proximity=tuple(0.0 for _ in terms.tip_proximity))
 
 
 def success_reward(config: TaskConfig, success: bool) -> float:

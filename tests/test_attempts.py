@@ -14,6 +14,7 @@ from agents.registry import make_policy
 from envs.core import EpisodeDriver
 from multifinger.actions import EpisodeActionConfig, make_action_map
 from multifinger.objects import load_split
+from multifinger.reward import reward_terms
 from multifinger.task import ObservationLayout, PickPlaceTask, TaskConfig, record_decisions
 
 ONE = TaskConfig(action_mode="episode", observation="full")
@@ -76,13 +77,15 @@ def test_an_attempt_that_holds_ends_the_decisions(runs):
     assert strip(one) == strip(two)  # the same episode: held at the first attempt, then the same place
 
 
-def test_place_mode_pays_the_success_only_after_the_last_attempt():
+def test_place_mode_pays_eq9_and_the_success_only_after_the_last_attempt():
     d = EpisodeDriver(object_ids=[0], mode="place", task_config=TWO)
     d.reset(np.random.default_rng(3))
-    _, _, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
+    _, reward, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
     assert not (terminated or truncated) and info["step"] == 1 and info["reason"] == ""
-    _, _, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
+    assert reward == 0.0 and info["tip_proximity"] == [0.0] * 4  # a failed attempt that another follows pays nothing
+    _, reward, terminated, truncated, info = d.step(np.asarray(OPEN_HAND, np.float32))
     assert terminated and not truncated and info["reason"] == "not_lifted"
+    assert reward == pytest.approx(sum(info["tip_proximity"])) and reward > 10.0  # Eq. 9's distance term, paid once
     d.close()
 
 
@@ -109,3 +112,19 @@ def test_prior_data_chain_the_attempts(runs, tmp_path):
     one.write_text(json.dumps(runs["open", 1]) + "\n")
     with pytest.raises(ValueError, match="recorded with 1 grasp attempt"):
         build_prior([one], recipe)
+
+
+def test_prior_data_pay_eq9_once_per_episode(runs, tmp_path):
+    """With the paper's weights, the decision that another attempt follows pays 0 and the last one Eq. 9 at its lift
+    (paid after each attempt, a failed first attempt would earn more than a success: about 35 against 23)."""
+    rec, held = runs["open", 2], runs["held", 2]
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(held) + "\n")
+    td, _ = build_prior([path], TWO)
+    eq9 = [reward_terms(np.asarray(d["tip_positions_m"]), np.asarray(d["object_centre_m"]), d["lift_height_m"],
+                        TWO.reward) for d in rec["transitions"] + held["transitions"]]
+    assert eq9[0].total > 10.0  # what the first attempt would have been paid
+    expected = [0.0, eq9[1].total, eq9[2].total]
+    np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), np.float32(expected), rtol=1e-6)
+    np.testing.assert_allclose(td["next", "tip_proximity"].numpy(),
+                               np.float32([[0.0] * 4, eq9[1].tip_proximity, eq9[2].tip_proximity]), rtol=1e-6)
