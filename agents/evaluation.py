@@ -121,9 +121,11 @@ def episode_runner(spec: EvalSpec, gui: bool = False):
 
 
 def _init_worker(spec_dict: dict) -> None:
-    spec = EvalSpec(**spec_dict)
-    _WORKER["spec"] = spec
-    _WORKER["task"], _WORKER["policy"] = episode_runner(spec)
+    """A worker's start keeps only the spec: its first episode builds the runner (:func:`_work`), so that an error
+    there (a checkpoint removed during the run, say) comes back to the parent as that episode's exception; from
+    a pool's initializer it would be printed and the failing worker replaced, again and again, forever."""
+    _WORKER.clear()
+    _WORKER["spec_dict"] = spec_dict
 
 
 def run_episode(task, policy, object_id: int, repeat: int, seed: int) -> dict:
@@ -143,6 +145,8 @@ def run_episode(task, policy, object_id: int, repeat: int, seed: int) -> dict:
 
 def _work(job: tuple[int, int, int]) -> dict:
     object_id, repeat, seed = job
+    if "task" not in _WORKER:
+        _WORKER["task"], _WORKER["policy"] = episode_runner(EvalSpec(**_WORKER["spec_dict"]))
     return {**run_episode(_WORKER["task"], _WORKER["policy"], object_id, repeat, seed), "worker_pid": os.getpid()}
 
 
@@ -153,7 +157,8 @@ def _run_here(spec_dict: dict, jobs: Iterable[tuple[int, int, int]]) -> Iterator
         for job in jobs:
             yield _work(job)
     finally:
-        _WORKER["task"].scene.close()
+        if "task" in _WORKER:
+            _WORKER.pop("task").scene.close()
 
 
 def run_jobs(spec_dict: dict, jobs: list[tuple[int, int, int]]) -> list[dict]:

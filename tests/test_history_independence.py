@@ -225,3 +225,20 @@ def test_recycled_workers_write_the_same_records(tmp_path, monkeypatch):
     pids = [r["worker_pid"] for r in _read(tmp_path / "recycled" / "timings.jsonl")]
     assert len(set(pids)) == 3 and pids[0] == pids[1] != pids[2] == pids[3] != pids[4], pids
     assert {r["worker_pid"] for r in _read(tmp_path / "one" / "timings.jsonl")} == {os.getpid()}
+
+
+def test_a_worker_that_cannot_start_fails_the_run_instead_of_restarting(tmp_path):
+    """A worker whose runner cannot be built (here: the checkpoint is gone) fails the evaluation with that error;
+    built in a pool's initializer, the error was printed and the worker replaced forever (the run never ended)."""
+    code = ("import sys; from agents.evaluation import EvalSpec, _local_results; "
+            "spec = EvalSpec(policy='sac', repeats=1, limit=3, planner='geometric', "
+            "policy_kwargs={'checkpoint': sys.argv[1]}); "
+            "list(_local_results(spec, [(0, 0, 1), (1, 0, 2), (2, 0, 3)], workers=2))")
+    try:
+        res = subprocess.run([sys.executable, "-c", code, str(tmp_path / "gone.pt")], cwd=ROOT, capture_output=True,
+                             text=True, timeout=180)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the evaluation did not end after its workers failed to start")
+    assert res.returncode != 0
+    assert res.stderr.strip().splitlines()[-1].startswith("agents.common.CheckpointError: checkpoint ")
+    assert "SpawnPoolWorker" not in res.stderr, res.stderr[-2000:]  # no worker died and was replaced
