@@ -477,10 +477,9 @@ def record_decisions(record: dict) -> list[dict]:
 
 def decision_reward(terms: RewardTerms, ends_episode: bool) -> RewardTerms:
     """What a decision of the per-episode action map is paid of Eq. 9's terms (ours): all of them on the decision
-    that ends the episode, none on an attempt that another attempt follows.  Eq. 9 is thus paid once per episode,
-    after the lift of the last attempt made, whatever the number of attempts.  (Paid after every attempt, its
-    distance term, about 19 of a successful episode's 23 with the paper's weights, would pay a failed first
-    attempt more than a success.)"""
+    that ends the episode, none on an attempt that another attempt follows, so that Eq. 9 is paid once per
+    episode whatever the number of attempts (its nearly constant distance term, paid after every attempt, would
+    reward failing; docs/learning.md, "Action maps")."""
     if ends_episode:
         return terms
     return RewardTerms(proximity=0.0, lift=0.0, tip_proximity=tuple(0.0 for _ in terms.tip_proximity))

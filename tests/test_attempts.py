@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,12 +90,17 @@ def test_place_mode_pays_eq9_and_the_success_only_after_the_last_attempt():
     d.close()
 
 
+def _records_file(folder: Path, *records: dict) -> Path:
+    """An ``episodes.jsonl`` in ``folder`` holding ``records``."""
+    path = folder / "episodes.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    return path
+
+
 def test_prior_data_chain_the_attempts(runs, tmp_path):
     """Two decisions give two transitions: the first leads to the second's observation and pays no success bonus."""
-    rec = runs["open", 2]
-    path = tmp_path / "episodes.jsonl"
-    held = runs["held", 2]
-    path.write_text(json.dumps(rec) + "\n" + json.dumps(held) + "\n")
+    rec, held = runs["open", 2], runs["held", 2]
+    path = _records_file(tmp_path, rec, held)
     recipe = dataclasses.replace(TWO, success_bonus=10.0, reward=dataclasses.replace(TWO.reward, w1=0.0, w2=0.0,
                                                                                         w3=0.0))
     td, meta = build_prior([path], recipe)
@@ -118,9 +124,7 @@ def test_prior_data_pay_eq9_once_per_episode(runs, tmp_path):
     """With the paper's weights, the decision that another attempt follows pays 0 and the last one Eq. 9 at its lift
     (paid after each attempt, a failed first attempt would earn more than a success: about 35 against 23)."""
     rec, held = runs["open", 2], runs["held", 2]
-    path = tmp_path / "episodes.jsonl"
-    path.write_text(json.dumps(rec) + "\n" + json.dumps(held) + "\n")
-    td, _ = build_prior([path], TWO)
+    td, _ = build_prior([_records_file(tmp_path, rec, held)], TWO)
     eq9 = [reward_terms(np.asarray(d["tip_positions_m"]), np.asarray(d["object_centre_m"]), d["lift_height_m"],
                         TWO.reward) for d in rec["transitions"] + held["transitions"]]
     assert eq9[0].total > 10.0  # what the first attempt would have been paid
