@@ -34,23 +34,35 @@ from multifinger.stats import (SuccessTable, bootstrap_ci, fmt_ci, fmt_diff, fmt
                                success_table)
 
 
+# settings that every variant's episodes fix themselves: a --set of one of them (or inside one) is refused
+VARIANT_SETTINGS = ("action_mode", "observation", "episode_action", "synergy")
+
+
 def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, planner: str = "ggcnn",
-                 map_overrides: dict | None = None) -> EvalSpec:
+                 map_overrides: dict | None = None, settings: dict | None = None) -> EvalSpec:
     """The evaluation of one variant: the protocol with the per-episode action map (with ``map_overrides``, its
-    grid's :meth:`Grid.task_overrides`).
+    grid's :meth:`Grid.task_overrides`) and the episode ``settings`` (dotted keys of
+    :class:`~multifinger.task.TaskConfig`, e.g. a scene setting; none of :data:`VARIANT_SETTINGS`).
 
     The records keep the decision's observation in the ``full`` layout (a superset of every layout, which does
     not change the episode), so a run on the train split serves as prior data for any observation setting.
     """
+    for key in settings or {}:
+        if key.split(".")[0] in VARIANT_SETTINGS:
+            raise ValueError(f"--set {key}: the ceiling's variants set {key.split('.')[0]} themselves; the settings "
+                             f"that may be changed are the others of the episode (e.g. scene.*)")
     kw = {k: val for k, val in dataclasses.asdict(v).items() if k != "name"}
     return EvalSpec(policy="grasp_variant", split=split, repeats=repeats, limit=limit, planner=planner,
                     policy_kwargs=kw, task_overrides={"action_mode": "episode", "observation": "full",
-                                                      **(map_overrides or {})})
+                                                      **(map_overrides or {}), **(settings or {})})
 
 
 def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,
-                grid: Grid = GRIDS["default"], progress: bool = True, variants: list[str] | None = None) -> dict:
+                grid: Grid = GRIDS["default"], progress: bool = True, variants: list[str] | None = None,
+                settings: dict | None = None) -> dict:
     """Evaluate every variant into ``out_dir/variants/<name>`` (resumable), then write the summary files.
+
+    ``settings``: episode settings of every variant (:func:`variant_spec`), e.g. a scene setting.
 
     ``variants``: evaluate only these (e.g. to extend a few variants to more repetitions); the summary files are
     then left as they are, and the return value is ``{"variants": {name: that variant's evaluation summary}}``.
@@ -60,9 +72,10 @@ def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limi
     if unknown:
         raise ValueError(f"unknown variant(s) {unknown}; the grid's variants are {names}")
     out = Path(out_dir)
-    done = {v.name: evaluate(variant_spec(v, split, repeats, limit, map_overrides=grid.task_overrides()),
-                             out / "variants" / v.name, workers=workers, progress=progress)
-            for v in grid.variants if variants is None or v.name in variants}
+    specs = {v.name: variant_spec(v, split, repeats, limit, map_overrides=grid.task_overrides(), settings=settings)
+             for v in grid.variants if variants is None or v.name in variants}  # every setting checked first
+    done = {name: evaluate(spec, out / "variants" / name, workers=workers, progress=progress)
+            for name, spec in specs.items()}
     if variants is None:
         return summarise_ceiling(out, grid)
     return {"variants": done}

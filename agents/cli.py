@@ -108,8 +108,10 @@ def _ceiling(args: argparse.Namespace) -> None:
     from agents.ceiling import run_ceiling
     from agents.variants import GRIDS
 
+    settings = parse_key_values(args.set, "--set")
+    task_config_from_overrides(settings)  # every --set value, checked before anything runs
     s = run_ceiling(args.out, split=args.split, repeats=args.repeats, limit=args.limit, workers=args.workers,
-                    grid=GRIDS[args.grid], variants=args.variants)
+                    grid=GRIDS[args.grid], variants=args.variants, settings=settings)
     if args.variants:
         for name, v in s["variants"].items():
             print(f"{name}: success {100 * v['mean_success']:.1f}% over {v['episodes']} episodes")
@@ -180,6 +182,10 @@ def register(sub) -> None:
     c.add_argument("--variants", nargs="+", default=None, metavar="NAME",
                    help="run only these variants of the grid, e.g. to extend them to more --repeats (unset: all; "
                         "the summary is then not rewritten)")
+    c.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE",
+                   help="episode setting of every variant (multifinger.task.TaskConfig, dotted), e.g. "
+                        "scene.gripper.joint_speed_radps=3.0; not the ones the variants set (action_mode, "
+                        "observation, episode_action, synergy) (repeatable)")
     c.add_argument("--out", type=output_folder, required=True, help="output folder (resumes a matching run)")
     c.set_defaults(func=_ceiling)
 

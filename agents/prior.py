@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from multifinger.actions import make_action_map
-from multifinger.config import apply_overrides
+from multifinger.config import apply_overrides, config_diff
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
@@ -61,6 +61,10 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
             raise ValueError(f"{path} holds no episode records")
         meta["files"].append(str(path))
         recorded = _recorded_config(Path(path))
+        if recorded is not None and recorded.scene != task.scene:  # other physics: not this recipe's experience
+            raise ValueError(f"{path}: episodes recorded in another scene than the recipe's (recorded "
+                             f"{config_diff(recorded.scene, task.scene)}, the recipe has "
+                             f"{config_diff(task.scene, recorded.scene)}, scene.* settings)")
         recorded_map = None if recorded is None or _same_map(recorded, task) else make_action_map(recorded)
         for r in recs:
             if r["object_id"] not in train_ids:

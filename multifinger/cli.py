@@ -196,7 +196,11 @@ def _bench(args: argparse.Namespace) -> None:
 def _lift(args: argparse.Namespace) -> None:
     from multifinger.lift_test import main
 
-    main(args.objects)
+    settings = parse_key_values(args.set, "--set")
+    for key in settings:
+        if not key.startswith("scene."):
+            raise ValueError(f"--set {key}: the lift test runs the scene alone; it takes scene.* settings only")
+    main(args.objects, task_config_from_overrides(settings).scene)
 
 
 def register(sub) -> None:
@@ -213,4 +217,7 @@ def register(sub) -> None:
     lt = sub.add_parser("lift-test", help="scripted lift: descend, close all fingers, lift 15 cm",
                         description="Scripted lift on test objects: descend, close all fingers, lift 15 cm, hold.")
     lt.add_argument("--objects", type=positive_int, default=20, help="number of test objects (the first N)")
+    lt.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE",
+                    help="scene setting (dotted, as in evaluate), e.g. scene.gripper.joint_speed_radps=3.0 "
+                         "(repeatable)")
     lt.set_defaults(func=_lift)

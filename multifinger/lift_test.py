@@ -41,9 +41,9 @@ def lift_test(n_objects: int = 20, command_rad: float = 0.2, finger_reach_m: flo
             "real_time_factor_incl_resets": round(sim / wall, 2)}
 
 
-def main(n_objects: int = 20) -> dict:
+def main(n_objects: int = 20, config: SceneConfig | None = None) -> dict:
     """Print one line per object, then a JSON summary."""
-    res = lift_test(n_objects)
+    res = lift_test(n_objects, config=config)
     for r in res["objects"]:
         print(f"object {r['object_id']:3d}  lift {100 * r['lift_m']:6.1f} cm  {'HELD' if r['held'] else '-'}")
     print(f"held {res['held']} / {res['n']}")

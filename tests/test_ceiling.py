@@ -168,6 +168,26 @@ def test_ceiling_run_synergy_variant_is_the_baseline(tmp_path):
         run_ceiling(tmp_path / "c", split="test", repeats=1, limit=2, grid=grid, progress=False, variants=["nope"])
 
 
+def test_ceiling_settings_reach_every_variant_and_the_variants_own_settings_are_refused(tmp_path):
+    """A scene setting given to the ceiling runs its variants in that scene: the synergy variant's episode is the
+    baseline's in the same scene, and not the one in the shipped scene."""
+    fast = {"scene.gripper.joint_speed_radps": 3.0}
+    grid = Grid("g", (GraspVariant("synergy"),))
+    run_ceiling(tmp_path / "c", split="test", repeats=1, limit=1, grid=grid, progress=False, settings=fast)
+    evaluate(EvalSpec(policy="baseline", repeats=1, limit=1, task_overrides=fast), tmp_path / "fast", progress=False)
+    evaluate(EvalSpec(policy="baseline", repeats=1, limit=1), tmp_path / "shipped", progress=False)
+
+    def record(path):
+        (r,) = [json.loads(line) for line in (path / "episodes.jsonl").read_text().splitlines()]
+        return {k: v for k, v in r.items() if k not in ("agent_steps", "transition")}
+
+    assert record(tmp_path / "c" / "variants" / "synergy") == record(tmp_path / "fast")
+    assert record(tmp_path / "fast") != record(tmp_path / "shipped")
+    for key in ("action_mode", "observation", "episode_action.attempts", "synergy.close_time_s"):
+        with pytest.raises(ValueError, match=f"--set {key}: the ceiling's variants set"):
+            variant_spec(GraspVariant("synergy"), "test", 1, 1, settings={key: 1})
+
+
 COMMITTED = Path(__file__).resolve().parents[1] / "results"
 
 

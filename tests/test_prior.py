@@ -82,3 +82,18 @@ def test_actions_are_re_expressed_in_the_recipes_map(records, tmp_path):
                                                                               close_time_log2_range=0.5))
     td, meta = build_prior([folder / "episodes.jsonl"], narrow)  # the synergy's 1 s: 2 ranges below the centre's 2 s
     assert meta["outside_action_range"] == 1 and td.batch_size == (1,)
+
+
+def test_records_of_another_scene_are_refused(records, tmp_path):
+    """Prior data are the recipe's own experience: episodes recorded with other physics are not."""
+    folder = tmp_path / "fast"
+    folder.mkdir()
+    (folder / "episodes.jsonl").write_text(records.read_text())
+    (folder / "meta.json").write_text(json.dumps({"spec": {"task_overrides": {
+        "action_mode": "episode", "observation": "full", "scene.gripper.joint_speed_radps": 3.0}}}))
+    with pytest.raises(ValueError, match=r"another scene.*'gripper.joint_speed_radps': 3.0.*'gripper.joint_speed_radps': 1.0"):
+        build_prior([folder / "episodes.jsonl"], RECORDED)
+    fast = dataclasses.replace(RECORDED, scene=dataclasses.replace(
+        RECORDED.scene, gripper=dataclasses.replace(RECORDED.scene.gripper, joint_speed_radps=3.0)))
+    td, meta = build_prior([folder / "episodes.jsonl"], fast)
+    assert meta["episodes"] == 2
