@@ -27,6 +27,8 @@ Run the slow checks with ``pytest -m slow tests/test_scene.py``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import re
 from pathlib import Path
@@ -205,6 +207,25 @@ def test_free_finger_torsion_is_zero_at_every_point(scene, f: float) -> None:
         _close_free(scene, f)
     _, tau = scene.curvature_torsion()
     assert np.max(np.abs(tau)) < 1.0, f"free finger (F = {f}) torsion per point:\n{np.array2string(tau, precision=3)}"
+
+
+def test_a_faster_servo_clamp_closes_a_free_finger_sooner_and_to_the_same_pose(scene) -> None:
+    """The servo speed setting (docs/results/servo-speed.md) changes how fast a free finger closes, not where it
+    ends: at 3 rad/s the bend joints reach F = 0.3 sooner than at the shipped 1 rad/s, and both end on F exactly."""
+    t_shipped = _close_free(scene, 0.3)
+    bend_shipped, _ = scene.gripper.joint_angles()
+    cfg = scene.config
+    fast = GraspScene(dataclasses.replace(cfg, gripper=dataclasses.replace(cfg.gripper, joint_speed_radps=3.0)))
+    try:
+        t_fast = _close_free(fast, 0.3)
+        bend, side = fast.gripper.joint_angles()
+        assert _robot_contacts(fast) == 0
+    finally:
+        fast.close()
+    assert t_shipped is not None and t_fast is not None and t_fast < 0.6 * t_shipped, (t_fast, t_shipped)
+    np.testing.assert_allclose(bend, 0.3, atol=1e-6)
+    np.testing.assert_allclose(bend, bend_shipped, atol=1e-6)
+    np.testing.assert_allclose(side, 0.0, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------- compliance
