@@ -271,19 +271,25 @@ def test_committed_lower_minimum_height_runs_are_the_protocol_episodes(policy):
         _episode_keys(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / policy / "episodes.jsonl")
 
 
+# committed runs at 3 rad/s -> (their grid, the same grid's run in the shipped scene)
+FASTER_SERVO_RUNS = {"test-js3": ("default", "test-x5"), "train-js3": ("default", "train-split"),
+                     "test-retry-js3": ("retry", "test-retry")}
+
+
 @pytest.mark.parametrize("split, variant", [("test-js3", "synergy"), ("test-js3", "F0.4_reach6_2s"),
                                             ("test-js3", "F0.4_2s_yaw45"), ("test-js3", "F0.4-0.2_2s_axis"),
-                                            ("train-js3", "synergy"), ("train-js3", "F0.4-0.2_2s_axis")])
+                                            ("train-js3", "synergy"), ("train-js3", "F0.4-0.2_2s_axis"),
+                                            ("test-retry-js3", "synergy"), ("test-retry-js3", "F0.4_reach6_2s")])
 def test_committed_faster_servo_runs_are_the_grid_variants_in_that_scene(split, variant):
-    """results/grasp-ceiling/{test,train}-js3: grid variants with the finger servos at 3 rad/s, the spec of
+    """results/grasp-ceiling/*-js3: grid variants with the finger servos at 3 rad/s, the spec of
     ``multifinger ceiling --set scene.gripper.joint_speed_radps=3.0``, on the same episodes as the 1 rad/s grid."""
     src = COMMITTED / "grasp-ceiling" / split / "variants" / variant
     spec = json.loads((src / "meta.json").read_text())["spec"]
-    g = GRIDS["default"]
+    grid, same_scene_shipped = FASTER_SERVO_RUNS[split]
+    g = GRIDS[grid]
     expected = variant_spec(next(v for v in g.variants if v.name == variant), "test", 5, None,
                             map_overrides=g.task_overrides(), settings={"scene.gripper.joint_speed_radps": 3.0})
     assert spec["task_overrides"] == expected.task_overrides
     assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))  # as meta.json stores it
-    same_scene_shipped = "test-x5" if split == "test-js3" else "train-split"
     assert _episode_keys(src / "episodes.jsonl") == \
         _episode_keys(COMMITTED / "grasp-ceiling" / same_scene_shipped / "variants" / variant / "episodes.jsonl")
