@@ -148,9 +148,9 @@ def _recorded_config(record_file: Path) -> TaskConfig | None:
 
 
 def _same_map(recorded: TaskConfig, task: TaskConfig) -> bool:
-    """Whether a recorded action means the same grasp in ``task``'s per-episode action map."""
-    return all(getattr(recorded, k) == getattr(task, k) for k in ("synergy", "episode_action")) and \
-        recorded.scene.gripper == task.scene.gripper
+    """Whether a recorded action means the same grasp in ``task``'s per-episode action map (the scene, whose
+    gripper sets the command range, is already the recipe's: :func:`build_prior` refuses another)."""
+    return all(getattr(recorded, k) == getattr(task, k) for k in ("synergy", "episode_action"))
 
 
 def _layout_slots(kind: str, target: ObservationLayout) -> tuple[list[int], list[str]]:

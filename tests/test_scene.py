@@ -28,7 +28,6 @@ Run the slow checks with ``pytest -m slow tests/test_scene.py``.
 from __future__ import annotations
 
 import dataclasses
-
 import math
 import re
 from pathlib import Path
