@@ -1,8 +1,8 @@
 """The physics settings frontier: simulation speed against the lift test and the baseline synergy.  Resumable.
 
-Every point of the grid below changes one or two Bullet or arm settings of the shipped scene (time step,
-Dantzig solver iterations, how often the arm's IK and servo targets are updated) and runs, in this process,
-with those settings only:
+Every point of the grid below changes one to three Bullet, arm or finger settings of the shipped scene (time
+step, Dantzig solver iterations, how often the arm's IK and servo targets are updated, the finger servos'
+speed) and runs, in this process, with those settings only:
 
 * the lift test (``multifinger lift-test``: 20 test objects, descend, close all fingers at F = 0.2, lift
   15 cm, hold 0.5 s) — how many objects are held;
@@ -46,6 +46,12 @@ POINTS: dict[str, dict[str, float | int]] = {
     "iterations-5": {"scene.physics.solver_iterations": 5},
     "iterations-20": {"scene.physics.solver_iterations": 20},
     "ik-15Hz": {"scene.arm.ik_every_steps": 8},
+    # the same time steps with 3 rad/s finger servos, which hold grasps better (docs/results/servo-speed.md)
+    "servo-3": {"scene.gripper.joint_speed_radps": 3.0},
+    "servo-3-dt-1/90": {"scene.gripper.joint_speed_radps": 3.0, "scene.physics.time_step_s": 1 / 90,
+                        "scene.arm.ik_every_steps": 3},
+    "servo-3-dt-1/60": {"scene.gripper.joint_speed_radps": 3.0, "scene.physics.time_step_s": 1 / 60,
+                        "scene.arm.ik_every_steps": 2},
 }
 
 
