@@ -390,6 +390,20 @@ def probability_of_improvement_ci(x: np.ndarray, y: np.ndarray, n_boot: int = N_
     return _percentile_bootstrap(p, n_boot, seed, level)
 
 
+def roc_auc(score, label) -> float:
+    """Area under the ROC curve of ``score`` for the binary ``label``: the chance that a random positive scores
+    above a random negative, a tie counting one half (the Mann-Whitney U statistic over the positive-negative
+    pairs).  0.5: the score carries no information.  NaN when either class is empty."""
+    score, label = np.asarray(score, float), np.asarray(label)
+    if score.shape != label.shape or not np.isin(label, (0, 1)).all():
+        raise ValueError(f"need one 0/1 label per score, got shapes {score.shape} and {label.shape}")
+    pos, neg = score[label == 1], score[label == 0]
+    if not len(pos) or not len(neg):
+        return float("nan")
+    return float(((pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum())
+                 / (len(pos) * len(neg)))
+
+
 # ------------------------------------------------------------------ training curves
 def moving_average(y: np.ndarray, window: int) -> np.ndarray:
     """Trailing moving average over ``window`` entries, NaNs ignored (NaN where a window holds none)."""

@@ -286,3 +286,13 @@ def test_read_columns_reads_booleans(tmp_path):
     p.write_text("step,success\n1,True\n2,False\n3,\n")
     cols = stats.read_columns(p)
     assert np.allclose(cols["success"][:2], [1.0, 0.0]) and np.isnan(cols["success"][2])
+
+
+def test_roc_auc_counts_the_positive_negative_pairs_in_order():
+    # positives 0.35 and 0.8 against negatives 0.1 and 0.4: 3 of the 4 pairs in order
+    assert stats.roc_auc([0.1, 0.4, 0.35, 0.8], [0, 0, 1, 1]) == 0.75
+    assert stats.roc_auc([0.8, 0.35, 0.4, 0.1], [0, 0, 1, 1]) == 0.25
+    assert stats.roc_auc([1.0, 1.0], [0, 1]) == 0.5  # a tie counts one half
+    assert np.isnan(stats.roc_auc([0.2, 0.3], [1, 1]))
+    with pytest.raises(ValueError, match="one 0/1 label per score"):
+        stats.roc_auc([0.2, 0.3], [0, 2])
