@@ -1,7 +1,9 @@
 """Ablation of a learned-grasp-parameters recipe: the recipe with one ingredient removed in turn.  Resumable.
 
-``--recipe`` names the recipe (docs/results/learned-grasp-parameters.md): the best one,
-``episode-rlpd-centred-eq9`` (the default), or the synergy-centred ``episode-rlpd``.  Each row trains the
+``--recipe`` names the recipe (docs/results/learned-grasp-parameters.md): the best one of the shipped scene,
+``episode-rlpd-centred-eq9`` (the default), the synergy-centred ``episode-rlpd``, or the two-attempt recipe
+with 3 rad/s finger servos, ``episode-rlpd-centred-eq9-retry-js3`` (docs/results/servo-speed.md), whose
+differences are taken against the synergy of its own scene.  Each row trains the
 recipe with a few ``--set`` changes, one seed, the paper's budget of 400 training episodes, then evaluates the
 policy on the protocol's episodes (``--repeats`` repetitions of every test object; the same episodes as the
 synergy's) and tabulates success and the paired differences against the synergy and against the full recipe
@@ -20,6 +22,7 @@ committed run's config):
     python scripts/ablate_learned.py                                   # every row of the best recipe
     python scripts/ablate_learned.py --rows no-prior-data paper-observation
     python scripts/ablate_learned.py --recipe episode-rlpd --runs runs/ablation   # the synergy-centred recipe
+    python scripts/ablate_learned.py --recipe episode-rlpd-centred-eq9-retry-js3 --repeats 2 --train-jobs 2
     python scripts/ablate_learned.py --stage table                     # tabulate what exists
     python scripts/ablate_learned.py --recipe episode-rlpd --stage table --runs results/learned-grasp-parameters/ablation
 
@@ -67,9 +70,18 @@ COMMON: dict[str, Row] = {
 EQ9 = ("task.reward.w1=5.0", "task.reward.w3=20.0", "task.success_bonus=0.0")
 SUCCESS = ("task.reward.w1=0.0", "task.reward.w3=0.0", "task.success_bonus=1.0")
 UNCENTRED = ("task.episode_action.centre_close_time_s=null", "task.episode_action.centre_commands_rad=null")
-# recipe -> (the committed folder of its seed 0, its rows)
-RECIPES: dict[str, tuple[str, dict[str, Row]]] = {
-    "episode-rlpd-centred-eq9": ("learned-grasp-parameters/centred-eq9", {
+@dataclass(frozen=True)
+class Recipe:
+    """A recipe's ablation: the committed folder of its seed 0 (under ``results/``), its rows, and the synergy's
+    protocol evaluation in the recipe's scene (under ``results/``; its episodes are the rows' episodes)."""
+
+    reference: str
+    rows: dict[str, Row]
+    synergy: str = "paper-reproduction/eval_baseline"
+
+
+RECIPES: dict[str, Recipe] = {
+    "episode-rlpd-centred-eq9": Recipe("learned-grasp-parameters/centred-eq9", {
         **COMMON,
         "success-reward": Row("Eq. 9's reward (the success of the place instead: episode-rlpd-centred)", SUCCESS,
                               "learned-grasp-parameters/centred"),
@@ -81,7 +93,7 @@ RECIPES: dict[str, tuple[str, dict[str, Row]]] = {
         "per-step-residual-white-noise": Row("the per-episode action and correlated exploration (per-step "
                                              "residual, independent noise each step)", PER_STEP + UNCENTRED),
     }),
-    "episode-rlpd": ("learned-grasp-parameters", {
+    "episode-rlpd": Recipe("learned-grasp-parameters", {
         **COMMON,
         "eq9-reward": Row("the protocol-aligned reward (Eq. 9 as written, no success term)", EQ9),
         "per-step-residual": Row("the per-episode action (per-step residual actions, AR(1) exploration noise, "
@@ -89,6 +101,22 @@ RECIPES: dict[str, tuple[str, dict[str, Row]]] = {
         "per-step-residual-white-noise": Row("the per-episode action and correlated exploration (per-step "
                                              "residual, independent noise each step)", PER_STEP),
     }),
+    # the two-attempt recipe with 3 rad/s servos; its synergy is the one of that scene.  The per-step rows are
+    # the Eq. 9 recipe's (above): a per-step learner has no second decision to remove
+    "episode-rlpd-centred-eq9-retry-js3": Recipe("learned-grasp-parameters/centred-eq9-retry-js3", {
+        **COMMON,
+        "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
+        "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)",
+                               UNCENTRED),
+        "one-attempt": Row("the second attempt (one decision per episode, prior data without re-grasps: "
+                           "episode-rlpd-centred-eq9-js3)",
+                           ("task.episode_action.attempts=1", "prior_data=results/grasp-ceiling/train-js3"),
+                           "learned-grasp-parameters/centred-eq9-js3"),
+        "shipped-servos": Row("the 3 rad/s finger servos (the shipped 1 rad/s and its prior data: "
+                              "episode-rlpd-centred-eq9-retry; its episodes are of the other scene)",
+                              ("task.scene.gripper.joint_speed_radps=1.0", "prior_data=results/grasp-ceiling/train-retry"),
+                              "learned-grasp-parameters/centred-eq9-retry"),
+    }, synergy="grasp-ceiling/test-js3/variants/synergy"),
 }
 
 
@@ -105,14 +133,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stage", choices=["all", "table"], default="all", help="table: only tabulate what exists")
     p.add_argument("--seed", type=int, default=0, help="training seed of every row")
     p.add_argument("--runs", type=Path, default=None, help="run folders (default: runs/ablation/RECIPE)")
-    p.add_argument("--synergy", type=Path, default=ROOT / "results" / "paper-reproduction" / "eval_baseline",
-                   help="the synergy's protocol evaluation (its repetition 0 is the screen)")
+    p.add_argument("--synergy", type=Path, default=None,
+                   help="the synergy's protocol evaluation (default: the recipe's, in its scene)")
     p.add_argument("--policy-arg", action="append", default=[], metavar="KEY=VALUE",
                    help="keyword of the evaluated sac policy, e.g. candidates=64 (repeatable)")
     p.add_argument("--repeats", type=int, default=5, help="repetitions of every test object (the protocol's: 5)")
     p.add_argument("--train-jobs", type=int, default=1, help="training processes at a time")
     args = p.parse_args(argv)
-    reference, table_rows = RECIPES[args.recipe]
+    reference, table_rows = RECIPES[args.recipe].reference, RECIPES[args.recipe].rows
+    synergy_folder = args.synergy or ROOT / "results" / RECIPES[args.recipe].synergy
     rows = args.rows if args.rows is not None else list(table_rows)
     unknown = [r for r in rows if r not in table_rows]
     if unknown:
@@ -159,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
             folder = runs / row
         return folder / f"eval_seed{args.seed}", folder / f"train_seed{args.seed}"
 
-    synergy = records(args.synergy)
+    synergy = records(synergy_folder)
     base = stats.success_table(synergy)
     out_rows, lines = [], ["| removed | success | 95 % CI | − synergy, points (paired 95 % CI) | − the recipe, paired "
                            "| training wall s |", "|---|---|---|---|---|---|"]

@@ -20,7 +20,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import ablate_learned as ablate  # noqa: E402
 from test_config import _leaves  # noqa: E402  (a nested dict as dotted key → value)
 
-ROWS = [(recipe, name) for recipe, (_, rows) in ablate.RECIPES.items() for name in rows]
+ROWS = [(recipe, name) for recipe, r in ablate.RECIPES.items() for name in r.rows]
 
 
 def _config(recipe: str, settings, tmp_path: Path):
@@ -31,20 +31,20 @@ def _config(recipe: str, settings, tmp_path: Path):
 @pytest.mark.parametrize("recipe, row", ROWS, ids=[f"{r}:{n}" for r, n in ROWS])
 def test_every_row_builds_and_changes_the_recipe(recipe, row, tmp_path):
     base = _leaves(_config(recipe, (), tmp_path).to_dict())
-    changed = _leaves(_config(recipe, ablate.RECIPES[recipe][1][row].settings, tmp_path).to_dict())
+    changed = _leaves(_config(recipe, ablate.RECIPES[recipe].rows[row].settings, tmp_path).to_dict())
     assert base != changed  # a row that changed nothing would be the recipe itself
 
 
 # the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
 # committed results/grasp-ceiling/train-split
 PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
-COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r][1][n].committed is not None]
+COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r].rows[n].committed is not None]
 
 
 @pytest.mark.parametrize("recipe, row", COMMITTED, ids=[f"{r}:{n}" for r, n in COMMITTED])
 def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
-    cfg = _config(recipe, ablate.RECIPES[recipe][1][row].settings, tmp_path)
-    saved = json.loads((ROOT / "results" / ablate.RECIPES[recipe][1][row].committed / "train_seed0" / "config.json")
+    cfg = _config(recipe, ablate.RECIPES[recipe].rows[row].settings, tmp_path)
+    saved = json.loads((ROOT / "results" / ablate.RECIPES[recipe].rows[row].committed / "train_seed0" / "config.json")
                        .read_text())
     built, recorded = _leaves(cfg.to_dict()), _leaves(config_from_dict(type(cfg), saved).to_dict())
     recorded["prior_data"] = PRIOR_DATA_MOVED.get(recorded["prior_data"], recorded["prior_data"])
