@@ -87,15 +87,28 @@ def _print_summary(summary: dict) -> None:
 
 
 # ------------------------------------------------------------------ quickstart
+def quickstart_specs(limit: int, planner: str = "ggcnn") -> dict:
+    """The quickstart's evaluations: the baseline synergy and the shipped policy on the first ``limit`` test objects,
+    one repetition, both in the scene the shipped policy was trained in (its ``scene.*`` settings), so that the
+    two run the same episodes."""
+    from agents.evaluation import protocol_spec
+    from agents.learned import PRETRAINED_ACTOR, checkpoint_task_overrides
+
+    scene = {k: v for k, v in checkpoint_task_overrides(PRETRAINED_ACTOR).items() if k.startswith("scene.")}
+    fields = {"planner": planner, "split": "test", "repeats": 1, "limit": limit}
+    return {"baseline": protocol_spec("baseline", overrides=scene, **fields), "pretrained": protocol_spec("pretrained", **fields)}
+
+
 def _quickstart(args: argparse.Namespace) -> None:
-    from agents.evaluation import evaluate, protocol_spec
+    from agents.evaluation import evaluate
     from multifinger.stats import fmt_diff, paired_diff, read_records, success_table
 
+    specs = quickstart_specs(args.limit, args.planner)
+    scene = {k: v for k, v in specs["baseline"].task_overrides.items() if k.startswith("scene.")}
     print(f"quickstart: the paper's baseline synergy and the shipped learned policy on the first {args.limit} test "
-          "objects, one repetition, the same episodes")
+          "objects, one repetition, the same episodes" + (f", in the shipped policy's scene ({scene})" if scene else ""))
     tables = {}
-    for policy in ("baseline", "pretrained"):
-        spec = protocol_spec(policy, planner=args.planner, split="test", repeats=1, limit=args.limit)
+    for policy, spec in specs.items():
         out = Path(args.out) / policy
         _print_summary(evaluate(spec, out, workers=1))
         tables[policy] = success_table(read_records(out / "episodes.jsonl"))

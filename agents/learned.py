@@ -95,12 +95,13 @@ def sac_policy(checkpoint: str | Path | None = None, deterministic: bool = True,
     return SACPolicy(checkpoint, deterministic=deterministic, candidates=candidates)
 
 
-PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-centred-eq9-seed0.pt"  # model card beside it
+PRETRAINED_ACTOR = Path(__file__).resolve().parent / "pretrained" / "episode-rlpd-centred-eq9-retry-js3-seed0.pt"  # model card beside it
 
 
 def pretrained_policy(deterministic: bool = True) -> Policy:
     """``pretrained``: the actor shipped in the package (``agents/pretrained/``; recipe
-    configs/episode-rlpd-centred.yaml, seed 0; its model card says what it was trained on and what it scored)."""
+    configs/episode-rlpd-centred-eq9-retry-js3.yaml, seed 0; its model card says what it was trained on, in which
+    scene, and what it scored)."""
     return SACPolicy(PRETRAINED_ACTOR, deterministic=deterministic)
 
 

@@ -18,17 +18,19 @@ from multifinger.cli import task_config_from_overrides
 from multifinger.config import config_diff
 
 ROOT = Path(__file__).resolve().parents[1]
-SEED0_EVAL = ROOT / "results" / "learned-grasp-parameters" / "centred-eq9" / "eval_seed0" / "episodes.jsonl"
+SEED0_EVAL = ROOT / "results" / "learned-grasp-parameters" / "centred-eq9-retry-js3" / "eval_seed0" / "episodes.jsonl"
 
 
 def test_pretrained_actor_ships_with_its_model_card():
     assert PRETRAINED_ACTOR.is_file() and PRETRAINED_ACTOR.stat().st_size < 1_000_000
     card = (PRETRAINED_ACTOR.parent / "MODEL_CARD.md").read_text()
-    for fact in ("configs/episode-rlpd-centred-eq9.yaml", "seed 0", "400", "train"):
+    for fact in ("configs/episode-rlpd-centred-eq9-retry-js3.yaml", "seed 0", "400", "train", "3 rad/s"):
         assert fact in card
     policy = make_policy("pretrained")
     assert policy.meta["act_dim"] == 7 and policy.meta["obs_dim"] == 110  # per-episode map, full observation
-    assert checkpoint_task_overrides(PRETRAINED_ACTOR)["action_mode"] == "episode"
+    overrides = checkpoint_task_overrides(PRETRAINED_ACTOR)
+    assert overrides["action_mode"] == "episode" and overrides["episode_action.attempts"] == 2
+    assert overrides["scene.gripper.joint_speed_radps"] == 3.0  # the scene the card names
 
 
 def test_pretrained_takes_the_committed_decisions_of_its_training_run():
@@ -38,10 +40,11 @@ def test_pretrained_takes_the_committed_decisions_of_its_training_run():
     episode from there on — docs/results/reproducibility.md.)"""
     policy = make_policy("pretrained")
     records = [json.loads(line) for line in SEED0_EVAL.read_text().splitlines()[:50]]
-    assert len(records) == 50
-    for r in records:
-        obs, action = np.asarray(r["transition"]["observation"], np.float32), r["transition"]["action"]
-        np.testing.assert_allclose(policy.act(obs, np.random.default_rng(0)), action, atol=1e-6)
+    decisions = [d for r in records for d in r["transitions"]]  # one or two attempts per episode
+    assert len(records) == 50 and len(decisions) > 50
+    for d in decisions:
+        obs = np.asarray(d["observation"], np.float32)
+        np.testing.assert_allclose(policy.act(obs, np.random.default_rng(0)), d["action"], atol=1e-6)
 
 
 def test_pretrained_runs_its_training_runs_episode_settings_in_the_evaluator(tmp_path):
@@ -50,7 +53,8 @@ def test_pretrained_runs_its_training_runs_episode_settings_in_the_evaluator(tmp
     spec = EvalSpec(policy="pretrained", split="test", repeats=1, limit=1, task_overrides=overrides)
     evaluate(spec, tmp_path / "eval", workers=1, progress=False)
     (r,) = [json.loads(line) for line in (tmp_path / "eval" / "episodes.jsonl").read_text().splitlines()]
-    assert r["agent_steps"] == 1 and r["transition"]["layout"] == "full" and len(r["transition"]["action"]) == 7
+    assert r["agent_steps"] == len(r["transitions"]) in (1, 2)
+    assert all(d["layout"] == "full" and len(d["action"]) == 7 for d in r["transitions"])
 
 
 def test_critics_choice_picks_the_candidate_with_the_highest_mean_q():
@@ -91,3 +95,15 @@ def test_an_evaluation_records_the_code_commit(tmp_path):
     assert code_commit().split("+")[0] == head.stdout.strip()
     evaluate(EvalSpec(policy="random", repeats=1, limit=1, planner="geometric"), tmp_path / "e", progress=False)
     assert json.loads((tmp_path / "e" / "meta.json").read_text())["code_commit"] == code_commit()
+
+
+def test_the_quickstart_runs_the_baseline_in_the_shipped_policys_scene():
+    from agents.cli import quickstart_specs
+
+    specs = quickstart_specs(3)
+    shipped = {k: v for k, v in checkpoint_task_overrides(PRETRAINED_ACTOR).items() if k.startswith("scene.")}
+    assert specs["baseline"].task_overrides == shipped  # the scene only: the baseline keeps its own action map
+    assert {k: v for k, v in specs["pretrained"].task_overrides.items() if k.startswith("scene.")} == shipped
+    assert specs["pretrained"].task_overrides["action_mode"] == "episode"
+    for s in specs.values():
+        assert (s.split, s.repeats, s.limit, s.base_seed) == ("test", 1, 3, 0)  # the same episodes
