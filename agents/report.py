@@ -371,8 +371,53 @@ def _r(x, nd: int = 6):
     return None if not math.isfinite(x) else round(x, nd)
 
 
-def row_entry(row: Row, ref: Row | None) -> dict:
-    """One row of ``table.json`` (the statistics of :mod:`multifinger.stats`)."""
+def scene_settings(spec: dict) -> dict:
+    """The scene settings of an evaluation spec: its ``scene.*`` task overrides (empty: the shipped scene)."""
+    return {k: v for k, v in (spec.get("task_overrides") or {}).items() if k.startswith("scene.")}
+
+
+def _is_synergy(spec: dict) -> bool:
+    """Whether an evaluation runs the paper's synergy with one attempt: the baseline policy with its own settings, or
+    the grasp variant whose every parameter is the synergy's."""
+    kwargs, overrides = spec.get("policy_kwargs") or {}, spec.get("task_overrides") or {}
+    if overrides.get("episode_action.attempts", 1) != 1:
+        return False
+    if spec.get("policy") == "baseline":
+        return not kwargs
+    return spec.get("policy") == "grasp_variant" and all(v in (None, 0) for v in kwargs.values())
+
+
+def scene_synergy(rows: list[Row], row: Row, ref: Row | None) -> Row | None:
+    """The synergy of ``row``'s scene when that scene is not the reference's: among the synergy's rows with the same
+    scene settings, the one sharing the most episodes with ``row`` (None if none shares any)."""
+    if ref is None or scene_settings(row.spec) == scene_settings(ref.spec) or _is_synergy(row.spec):
+        return None
+    best, shared = None, 0
+    for cand in rows:
+        if cand is row or not _is_synergy(cand.spec) or scene_settings(cand.spec) != scene_settings(row.spec):
+            continue
+        n = sum(map(len, stats.shared_episodes(row.runs, cand.runs)[0]))
+        if n > shared:
+            best, shared = cand, n
+    return best
+
+
+def _paired(row: Row, other: Row) -> tuple[dict | None, int]:
+    """(paired difference row − other on their shared episodes with its 95 % CI, or None; the episodes paired)."""
+    a, b = stats.shared_episodes(row.runs, other.runs)
+    if not (a and b):
+        return None, 0
+    try:
+        m, lo, hi = stats.paired_diff_ci(stats.pool_seeds(a), stats.pool_seeds(b))
+    except ValueError as exc:
+        row.notes.append(f"no paired difference with {other.name}: {exc}")
+        return None, 0
+    return {"mean": _r(m), "ci95": _r([lo, hi])}, sum(map(len, a))
+
+
+def row_entry(row: Row, ref: Row | None, synergy: Row | None = None) -> dict:
+    """One row of ``table.json`` (the statistics of :mod:`multifinger.stats`); ``synergy`` is the synergy of the
+    row's own scene where that is not the reference's (:func:`scene_synergy`)."""
     table = row.table
     recs = row.records
     scores = stats.run_object_scores(table)
@@ -411,6 +456,9 @@ def row_entry(row: Row, ref: Row | None) -> dict:
                                                      "ci95": _r(list(stats.probability_of_improvement_ci(x, y)))}
         else:
             out["paired_episodes"] = 0
+    if synergy is not None:
+        d, n = _paired(row, synergy)
+        out["diff_vs_scene_synergy"] = None if d is None else {"synergy": synergy.name, **d, "paired_episodes": n}
     return out
 
 
@@ -827,7 +875,8 @@ STATS_TEXT = (
     "P(better than reference): their probability of improvement, the chance that a run of the row scores "
     "higher on an object than a run of the reference (ties half), averaged over the paired objects. Both are "
     "computed by multifinger.stats (numpy, the estimators of the rliable library) with bootstrap CIs over "
-    "objects.")
+    "objects. A row of another scene than the reference's (other scene.* settings) also has, in table.json, "
+    "its paired difference from the synergy of its own scene (diff_vs_scene_synergy).")
 
 
 def _shown(path) -> str:
@@ -886,7 +935,7 @@ def build_report(paths, out_dir, reference: str | None = None, table_path=None, 
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    entries = [row_entry(r, ref) for r in rows]
+    entries = [row_entry(r, ref, scene_synergy(rows, r, ref)) for r in rows]
     table = {"reference": ref.name if ref else None, "rows": entries}
     slugs = _slugs(rows)
 

@@ -396,3 +396,21 @@ def test_report_with_episode_strips(results, tmp_path):
     md = (out / "report.md").read_text()
     assert "## Episodes" in md and "### paper/baseline" in md
     assert np.all([f"(figures/{s})" in md for s in strips])
+
+
+def test_a_row_of_another_scene_is_also_paired_with_the_synergy_of_its_scene(results, tmp_path):
+    fast = {"scene.gripper.joint_speed_radps": 3.0}
+    # that scene's synergy (the grasp variant with the synergy's parameters): 2 of the 6 episodes
+    _evaluation(results / "fast" / "synergy", _spec("grasp_variant", kwargs={"grasp": 0, "yaw_offset_rad": 0.0},
+                                                    overrides={"action_mode": "episode", **fast}),
+                [_rec(o, r, (o, r) in {(0, 0), (10, 1)}) for o in TEST_IDS for r in (0, 1)])
+    # a policy in that scene: 5 of 6, failing only on (20, 1)
+    _evaluation(results / "fast" / "eval_policy", _spec("sac", kwargs={"checkpoint": "x.pt"}, overrides=fast),
+                [_rec(o, r, (o, r) != (20, 1)) for o in TEST_IDS for r in (0, 1)])
+    rows = {r["name"]: r for r in _report(results, tmp_path / "report")["rows"]}
+    d = rows["fast/policy"]["diff_vs_scene_synergy"]
+    # per object (mean over 2 repetitions): policy 1, 1, 0.5; synergy 0.5, 0.5, 0 → +0.5 on every object
+    assert d == {"synergy": "fast/synergy", "mean": 0.5, "ci95": [0.5, 0.5], "paired_episodes": 6}
+    assert rows["fast/policy"]["diff_vs_reference"]["mean"] == pytest.approx(5 / 6 - 0.5, abs=1e-6)
+    assert "diff_vs_scene_synergy" not in rows["fast/synergy"]  # the synergy itself
+    assert "diff_vs_scene_synergy" not in rows["paper/sac"]  # the reference's scene: its difference is the reference's
