@@ -38,6 +38,9 @@ def test_every_row_builds_and_changes_the_recipe(recipe, row, tmp_path):
 # the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
 # committed results/grasp-ceiling/train-split
 PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
+# the rows of the two-attempt recipe at 3 rad/s with committed records: the recipe (seed 0), the four rows trained
+# for its ablation whose records are committed, and the two rows that read other committed runs
+ABLATED_JS3_ROWS = 1 + 4 + 2
 COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r].rows[n].committed is not None]
 
 
@@ -52,18 +55,20 @@ def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
     assert not differ
 
 
-@pytest.mark.parametrize("recipe, folder, rows, line", [
-    ("episode-rlpd", "ablation", 5,
+@pytest.mark.parametrize("recipe, folder, repeats, rows, line", [
+    ("episode-rlpd", "ablation", 5, 5,
      "| nothing (the recipe, seed 0) | 36.0 | [30.2, 42.0] | +3.0 [-1.6, +7.6] | | 2,083 |"),
-    ("episode-rlpd-centred-eq9", "ablation-centred-eq9", 8,
+    ("episode-rlpd-centred-eq9", "ablation-centred-eq9", 5, 8,
      "| prior data (online data only, same budget) | 39.0 | [33.4, 44.6] | +6.0 [+1.0, +11.0] | -4.0 [-9.0, +1.0] | 1,428 |"),
+    ("episode-rlpd-centred-eq9-retry-js3", "ablation-centred-eq9-retry-js3", 2, ABLATED_JS3_ROWS,
+     "| prior data (online data only, same budget) | 60.5 | [53.0, 68.0] | +12.0 [+4.5, +19.0] | -9.5 [-16.0, -3.0] | 1,646 |"),
 ])
-def test_the_committed_table_is_rebuilt_from_the_committed_records(recipe, folder, rows, line, tmp_path, capsys):
+def test_the_committed_table_is_rebuilt_from_the_committed_records(recipe, folder, repeats, rows, line, tmp_path, capsys):
     committed = ROOT / "results" / "learned-grasp-parameters" / folder
     runs = tmp_path / folder
     shutil.copytree(committed, runs)
     (runs / "ablation.json").unlink()
-    assert ablate.main(["--recipe", recipe, "--stage", "table", "--runs", str(runs)]) == 0
+    assert ablate.main(["--recipe", recipe, "--stage", "table", "--runs", str(runs), "--repeats", str(repeats)]) == 0
     new, old = (json.loads((d / "ablation.json").read_text()) for d in (runs, committed))
     key = lambda r: (r["row"], r["episodes"], round(r["success"], 6), round(r["diff_vs_synergy"]["mean"], 6))
     assert sorted(key(r) for r in new["rows"]) == sorted(key(r) for r in old["rows"])
