@@ -38,9 +38,9 @@ def test_every_row_builds_and_changes_the_recipe(recipe, row, tmp_path):
 # the earlier runs read the prior data from the ceiling run's own folder, whose small files are the
 # committed results/grasp-ceiling/train-split
 PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
-# the rows of the two-attempt recipe at 3 rad/s with committed records: the recipe (seed 0), the four rows trained
-# for its ablation whose records are committed, and the two rows that read other committed runs
-ABLATED_JS3_ROWS = 1 + 4 + 2
+# the rows of the two-attempt recipe at 3 rad/s: the recipe (seed 0), the five rows trained for its ablation, and the
+# two rows that read other committed runs
+ABLATED_JS3_ROWS = 1 + 5 + 2
 COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r].rows[n].committed is not None]
 
 
