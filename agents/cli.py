@@ -93,8 +93,9 @@ def quickstart_specs(limit: int, planner: str = "ggcnn") -> dict:
     two run the same episodes."""
     from agents.evaluation import protocol_spec
     from agents.learned import PRETRAINED_ACTOR, checkpoint_task_overrides
+    from agents.report import scene_settings
 
-    scene = {k: v for k, v in checkpoint_task_overrides(PRETRAINED_ACTOR).items() if k.startswith("scene.")}
+    scene = scene_settings(checkpoint_task_overrides(PRETRAINED_ACTOR))
     fields = {"planner": planner, "split": "test", "repeats": 1, "limit": limit}
     return {"baseline": protocol_spec("baseline", overrides=scene, **fields), "pretrained": protocol_spec("pretrained", **fields)}
 
@@ -104,7 +105,7 @@ def _quickstart(args: argparse.Namespace) -> None:
     from multifinger.stats import fmt_diff, paired_diff, read_records, success_table
 
     specs = quickstart_specs(args.limit, args.planner)
-    scene = {k: v for k, v in specs["baseline"].task_overrides.items() if k.startswith("scene.")}
+    scene = specs["baseline"].task_overrides  # the shipped policy's scene settings, nothing else
     print(f"quickstart: the paper's baseline synergy and the shipped learned policy on the first {args.limit} test "
           "objects, one repetition, the same episodes" + (f", in the shipped policy's scene ({scene})" if scene else ""))
     tables = {}

@@ -371,9 +371,10 @@ def _r(x, nd: int = 6):
     return None if not math.isfinite(x) else round(x, nd)
 
 
-def scene_settings(spec: dict) -> dict:
-    """The scene settings of an evaluation spec: its ``scene.*`` task overrides (empty: the shipped scene)."""
-    return {k: v for k, v in (spec.get("task_overrides") or {}).items() if k.startswith("scene.")}
+def scene_settings(task_overrides: dict | None) -> dict:
+    """The scene settings among an evaluation's task overrides (dotted keys): its ``scene.*`` ones (empty: the shipped
+    scene)."""
+    return {k: v for k, v in (task_overrides or {}).items() if k.startswith("scene.")}
 
 
 def _is_synergy(spec: dict) -> bool:
@@ -390,11 +391,12 @@ def _is_synergy(spec: dict) -> bool:
 def scene_synergy(rows: list[Row], row: Row, ref: Row | None) -> Row | None:
     """The synergy of ``row``'s scene when that scene is not the reference's: among the synergy's rows with the same
     scene settings, the one sharing the most episodes with ``row`` (None if none shares any)."""
-    if ref is None or scene_settings(row.spec) == scene_settings(ref.spec) or _is_synergy(row.spec):
+    scene = scene_settings(row.spec.get("task_overrides"))
+    if ref is None or scene == scene_settings(ref.spec.get("task_overrides")) or _is_synergy(row.spec):
         return None
     best, shared = None, 0
     for cand in rows:
-        if cand is row or not _is_synergy(cand.spec) or scene_settings(cand.spec) != scene_settings(row.spec):
+        if cand is row or not _is_synergy(cand.spec) or scene_settings(cand.spec.get("task_overrides")) != scene:
             continue
         n = sum(map(len, stats.shared_episodes(row.runs, cand.runs)[0]))
         if n > shared:
@@ -402,17 +404,20 @@ def scene_synergy(rows: list[Row], row: Row, ref: Row | None) -> Row | None:
     return best
 
 
-def _paired(row: Row, other: Row) -> tuple[dict | None, int]:
-    """(paired difference row − other on their shared episodes with its 95 % CI, or None; the episodes paired)."""
+def _paired(row: Row, other: Row, what: str = ""):
+    """``row`` − ``other`` on the episodes both ran: None when they share none, else (the two pooled tables of those
+    episodes, how many episodes are paired, ``{"mean", "ci95"}`` of the paired difference — None where its CI cannot
+    be computed, which is noted on the row as "no paired difference``what``")."""
     a, b = stats.shared_episodes(row.runs, other.runs)
     if not (a and b):
-        return None, 0
+        return None
+    ta, tb = stats.pool_seeds(a), stats.pool_seeds(b)
     try:
-        m, lo, hi = stats.paired_diff_ci(stats.pool_seeds(a), stats.pool_seeds(b))
+        m, lo, hi = stats.paired_diff_ci(ta, tb)
     except ValueError as exc:
-        row.notes.append(f"no paired difference with {other.name}: {exc}")
-        return None, 0
-    return {"mean": _r(m), "ci95": _r([lo, hi])}, sum(map(len, a))
+        row.notes.append(f"no paired difference{what}: {exc}")
+        return ta, tb, sum(map(len, a)), None
+    return ta, tb, sum(map(len, a)), {"mean": _r(m), "ci95": _r([lo, hi])}
 
 
 def row_entry(row: Row, ref: Row | None, synergy: Row | None = None) -> dict:
@@ -441,24 +446,18 @@ def row_entry(row: Row, ref: Row | None, synergy: Row | None = None) -> dict:
         if len(per) > 1:
             out["seed_mean_sd"] = _r(list(stats.seed_spread([p["success"] for p in per])))
     if ref is not None and row is not ref:
-        a, b = stats.shared_episodes(row.runs, ref.runs)
-        if a and b:
-            ta, tb = stats.pool_seeds(a), stats.pool_seeds(b)
-            try:
-                m, lo, hi = stats.paired_diff_ci(ta, tb)
-            except ValueError as exc:
-                row.notes.append(f"no paired difference: {exc}")
-            else:
-                out["diff_vs_reference"] = {"mean": _r(m), "ci95": _r([lo, hi])}
-                out["paired_episodes"] = sum(map(len, a))
-                x, y = stats.run_object_scores(ta), stats.run_object_scores(tb)
-                out["probability_of_improvement"] = {"value": _r(stats.probability_of_improvement(x, y)),
-                                                     "ci95": _r(list(stats.probability_of_improvement_ci(x, y)))}
-        else:
+        paired = _paired(row, ref)
+        if paired is None:
             out["paired_episodes"] = 0
+        elif paired[3] is not None:
+            ta, tb, out["paired_episodes"], out["diff_vs_reference"] = paired
+            x, y = stats.run_object_scores(ta), stats.run_object_scores(tb)
+            out["probability_of_improvement"] = {"value": _r(stats.probability_of_improvement(x, y)),
+                                                 "ci95": _r(list(stats.probability_of_improvement_ci(x, y)))}
     if synergy is not None:
-        d, n = _paired(row, synergy)
-        out["diff_vs_scene_synergy"] = None if d is None else {"synergy": synergy.name, **d, "paired_episodes": n}
+        paired = _paired(row, synergy, f" with {synergy.name}")
+        out["diff_vs_scene_synergy"] = (None if paired is None or paired[3] is None
+                                        else {"synergy": synergy.name, **paired[3], "paired_episodes": paired[2]})
     return out
 
 
