@@ -198,25 +198,28 @@ def _episode_keys(path) -> list[tuple]:
     return sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))
 
 
-def _variant_spec(grid: str, variant: str):
-    """The evaluation spec that ``multifinger ceiling --grid GRID`` writes for one variant (its protocol fields aside)."""
+def _variant_spec(grid: str, variant: str, settings: dict | None = None):
+    """The evaluation spec that ``multifinger ceiling --grid GRID [--set ...]`` writes for one variant (its protocol
+    fields aside)."""
     g = GRIDS[grid]
     return variant_spec(next(v for v in g.variants if v.name == variant), "test", 5, None,
-                        map_overrides=g.task_overrides())
+                        map_overrides=g.task_overrides(), settings=settings)
 
 
-@pytest.mark.parametrize("run, grid, repeats", [("test-x5", "default", 5), ("train-x5", "default", 5),
-                                                ("train-longer-closes", "longer-closes", 2)])
-def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats):
+@pytest.mark.parametrize("run, grid, repeats, settings", [
+    ("test-x5", "default", 5, None), ("train-x5", "default", 5, None),
+    ("train-longer-closes", "longer-closes", 2, None),
+    ("test-js3", "default", 5, {"scene.gripper.joint_speed_radps": 3.0})])
+def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats, settings):
     """results/grasp-ceiling/<run>: the summary (synergy, best fixed, ceiling, held-out choice) is what the
-    committed per-variant records give."""
+    committed per-variant records give, and every variant ran with the run's settings."""
     src = COMMITTED / "grasp-ceiling" / run
     (tmp_path / "variants").symlink_to(src / "variants")
     again = json.loads(json.dumps(summarise_ceiling(tmp_path, GRIDS[grid])))  # tuples as lists, as in the file
     assert again == json.loads((src / "summary.json").read_text())
     assert again["repeats"] == repeats and again["objects"] == 100
     assert all(json.loads((src / "variants" / v.name / "meta.json").read_text())["spec"]["task_overrides"]
-               == _variant_spec(grid, v.name).task_overrides for v in GRIDS[grid].variants)
+               == _variant_spec(grid, v.name, settings).task_overrides for v in GRIDS[grid].variants)
     assert again["ceiling"]["mean_success"] >= again["best_fixed"]["mean_success"] >= again["synergy"]["mean_success"]
 
 
@@ -276,20 +279,18 @@ FASTER_SERVO_RUNS = {"test-js3": ("default", "test-x5"), "train-js3": ("default"
                      "test-retry-js3": ("retry", "test-retry")}
 
 
-@pytest.mark.parametrize("split, variant", [("test-js3", "synergy"), ("test-js3", "F0.4_reach6_2s"),
-                                            ("test-js3", "F0.4_2s_yaw45"), ("test-js3", "F0.4-0.2_2s_axis"),
-                                            ("train-js3", "synergy"), ("train-js3", "F0.4-0.2_2s_axis"),
-                                            ("test-retry-js3", "synergy"), ("test-retry-js3", "F0.4_reach6_2s")])
+@pytest.mark.parametrize("split, variant", [("test-js3", v.name) for v in GRIDS["default"].variants] +
+                         [("train-js3", "synergy"), ("train-js3", "F0.4-0.2_2s_axis"),
+                          ("test-retry-js3", "synergy"), ("test-retry-js3", "F0.4_reach6_2s"),
+                          ("test-retry-js3", "F0.4_2s_grasp1")])
 def test_committed_faster_servo_runs_are_the_grid_variants_in_that_scene(split, variant):
     """results/grasp-ceiling/*-js3: grid variants with the finger servos at 3 rad/s, the spec of
-    ``multifinger ceiling --set scene.gripper.joint_speed_radps=3.0``, on the same episodes as the 1 rad/s grid."""
+    ``multifinger ceiling --set scene.gripper.joint_speed_radps=3.0``, on the episodes of the 1 rad/s grid."""
     src = COMMITTED / "grasp-ceiling" / split / "variants" / variant
     spec = json.loads((src / "meta.json").read_text())["spec"]
     grid, same_scene_shipped = FASTER_SERVO_RUNS[split]
-    g = GRIDS[grid]
-    expected = variant_spec(next(v for v in g.variants if v.name == variant), "test", 5, None,
-                            map_overrides=g.task_overrides(), settings={"scene.gripper.joint_speed_radps": 3.0})
+    expected = _variant_spec(grid, variant, {"scene.gripper.joint_speed_radps": 3.0})
     assert spec["task_overrides"] == expected.task_overrides
     assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))  # as meta.json stores it
     assert _episode_keys(src / "episodes.jsonl") == \
-        _episode_keys(COMMITTED / "grasp-ceiling" / same_scene_shipped / "variants" / variant / "episodes.jsonl")
+        _episode_keys(COMMITTED / "grasp-ceiling" / same_scene_shipped / "variants" / "synergy" / "episodes.jsonl")
