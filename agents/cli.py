@@ -135,9 +135,17 @@ def _ceiling(args: argparse.Namespace) -> None:
     print(json.dumps({k: s[k] for k in ("synergy", "best_fixed", "ceiling")}))
 
 
+def _export_actor(args: argparse.Namespace) -> None:
+    from agents.common import export_actor
+
+    before = Path(args.checkpoint).stat().st_size
+    out = export_actor(args.checkpoint, args.out)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB; the checkpoint: {before / 1e6:.2f} MB)")
+
+
 def register(sub) -> None:
-    """Add ``evaluate``, ``sweep``, ``train``, ``report``, ``episode``, ``ceiling`` and ``quickstart`` to the
-    ``multifinger`` parser."""
+    """Add ``evaluate``, ``sweep``, ``train``, ``export-actor``, ``report``, ``episode``, ``ceiling`` and
+    ``quickstart`` to the ``multifinger`` parser."""
     from agents import media, report, train_cli  # `multifinger train` lives with the RL code; report and episode
     from agents.evaluation import SPLITS
     from agents.variants import GRIDS
@@ -180,6 +188,13 @@ def register(sub) -> None:
     w.set_defaults(func=_sweep)
 
     train_cli.register(sub)
+    x = sub.add_parser("export-actor", help="the actor-only file of a training checkpoint (to commit or share)",
+                       description="Writes the run's config and its actor(s) — what 'multifinger evaluate --policy "
+                                   "sac|masac|isac --checkpoint' reads — without critics, optimisers or replay "
+                                   "buffer; the actor.pt files committed beside the results are made this way.")
+    x.add_argument("checkpoint", type=existing_file, help="a training run's final.pt or checkpoint.pt")
+    x.add_argument("--out", required=True, help="the file to write (replaced if it exists)")
+    x.set_defaults(func=_export_actor)
     report.register(sub)
     media.register(sub)
 

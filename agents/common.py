@@ -4,7 +4,8 @@
 * :class:`GaussianHead` — SB2's squashed-Gaussian parameterisation (log σ clipped to [−20, 2]);
 * :class:`RunLogger` — one CSV row per event plus the same scalars to TensorBoard;
 * :func:`save_checkpoint` / :func:`load_checkpoint` — atomic writes (temp file, then ``os.replace``)
-  and loads that fail with a message naming the file and what did not match;
+  and loads that fail with a message naming the file and what did not match; :func:`export_actor`, the
+  actor-only file of a training checkpoint;
 * :func:`seed_everything`, :func:`rng_state`, :func:`set_rng_state` — Python, NumPy and torch RNGs;
 * :class:`TrainConfig` — one training run as one typed tree: the fields every trainer has (units and
   sources in the comments) with the episodes' :class:`~multifinger.task.TaskConfig` as ``task``, and
@@ -431,6 +432,28 @@ def load_checkpoint(path: str | os.PathLike, kind: str | None = None,
         if bad:
             raise CheckpointError(f"checkpoint {path} is incompatible with this run: " + "; ".join(bad))
     return data
+
+
+POLICY_ENTRIES = ("actor", "actors")  # what a policy reads of a checkpoint: SAC's actor, MASAC/ISAC's actors by group
+_RUN_ENTRIES = ("kind", "meta", "config", "step", "episode")  # what the run was
+
+
+def export_actor(checkpoint: str | os.PathLike, out: str | os.PathLike) -> Path:
+    """Write the actor-only file of a training checkpoint (``final.pt`` or ``checkpoint.pt``) to ``out``: the
+    run's kind, meta, config, step and episode and its actor(s) — what ``multifinger evaluate --policy sac|masac|isac
+    --checkpoint`` and the report read — without critics, optimisers, replay buffer or RNG states.  The file
+    committed beside a result (``actor.pt``) or shipped with the package is made this way.  Written atomically."""
+    src, dst = Path(checkpoint), Path(out)
+    if dst.is_dir() or (dst.exists() and dst.resolve() == src.resolve()):
+        raise ValueError(f"--out {dst} is {'a folder' if dst.is_dir() else 'the checkpoint itself'} "
+                         "(expected the path of a new file)")
+    data = load_checkpoint(src)
+    policy = [k for k in POLICY_ENTRIES if k in data]
+    missing = [k for k in _RUN_ENTRIES if k not in data]
+    if not policy or missing:
+        raise CheckpointError(f"checkpoint {src} lacks {missing or ' or '.join(POLICY_ENTRIES)} "
+                              "(expected a training run's final.pt or checkpoint.pt)")
+    return save_checkpoint(dst, {k: data[k] for k in (*_RUN_ENTRIES, *policy)})
 
 
 def _norm(v: Any) -> Any:

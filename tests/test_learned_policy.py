@@ -107,3 +107,63 @@ def test_the_quickstart_runs_the_baseline_in_the_shipped_policys_scene():
     assert specs["pretrained"].task_overrides["action_mode"] == "episode"
     for s in specs.values():
         assert (s.split, s.repeats, s.limit, s.base_seed) == ("test", 1, 3, 0)  # the same episodes
+
+
+def _training_checkpoint(path: Path) -> dict:
+    """A stand-in for a training run's final.pt: the shipped actor's entries plus critics, optimiser state and a
+    replay buffer (random tensors) that the export must leave out."""
+    data = torch.load(PRETRAINED_ACTOR, map_location="cpu", weights_only=True)
+    g = torch.Generator().manual_seed(0)
+    full = {**data, "format": 2, "wall_s": 1.0, "loss": {"critics.0.weight": torch.randn(10, 64, 256, generator=g)},
+            "optim": {"actor": {"state": {0: {"exp_avg": torch.randn(256, 110, generator=g)}}}},
+            "buffer": {"transitions": {"observation": torch.randn(400, 110, generator=g)}}}
+    torch.save(full, path)
+    return data
+
+
+def test_export_actor_writes_the_run_and_its_actor_only_and_acts_alike(tmp_path, capsys):
+    from agents.cli import main
+
+    data = _training_checkpoint(tmp_path / "final.pt")
+    assert main(["export-actor", str(tmp_path / "final.pt"), "--out", str(tmp_path / "actor.pt")]) == 0
+    assert "actor.pt" in capsys.readouterr().out
+    got = torch.load(tmp_path / "actor.pt", map_location="cpu", weights_only=True)
+    assert set(got) == {"kind", "meta", "config", "actor", "step", "episode"}
+    # the same entries as the shipped file, which was cut from its run's final.pt the same way
+    assert abs((tmp_path / "actor.pt").stat().st_size - PRETRAINED_ACTOR.stat().st_size) < 4096
+    for k, v in data["actor"].items():
+        assert torch.equal(got["actor"][k], v), k
+    a = make_policy("sac", checkpoint=str(tmp_path / "actor.pt"))
+    b = make_policy("pretrained")
+    for obs in np.random.default_rng(1).normal(size=(5, 110)).astype(np.float32):
+        np.testing.assert_array_equal(a.act(obs, np.random.default_rng(0)), b.act(obs, np.random.default_rng(0)))
+
+
+def test_export_actor_keeps_a_team_checkpoints_actors(tmp_path):
+    from agents.common import export_actor
+
+    src, dst = tmp_path / "final.pt", tmp_path / "actor.pt"
+    torch.save({"kind": "masac", "meta": {"groups": {}}, "config": {}, "step": 3, "episode": 1,
+                "actors": {"wrist": {"w": torch.ones(2)}}, "loss": {"q": torch.zeros(2)}, "optim": {}}, src)
+    export_actor(src, dst)
+    got = torch.load(dst, weights_only=True)
+    assert set(got) == {"kind", "meta", "config", "step", "episode", "actors"}
+    assert torch.equal(got["actors"]["wrist"]["w"], torch.ones(2))
+
+
+@pytest.mark.parametrize("case", ["no actor", "itself", "a folder"])
+def test_export_actor_refuses_what_is_no_training_run_in_one_line(case, tmp_path, capsys):
+    from agents.cli import main
+
+    src = tmp_path / "final.pt"
+    if case == "no actor":
+        torch.save({"kind": "sac", "meta": {}, "config": {}, "step": 1, "episode": 1}, src)
+        out = tmp_path / "actor.pt"
+    else:
+        _training_checkpoint(src)
+        out = src if case == "itself" else tmp_path
+    before = src.read_bytes()
+    assert main(["export-actor", str(src), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(src if case == "no actor" else out) in err[0], err
+    assert src.read_bytes() == before and not (tmp_path / "actor.pt").exists()
