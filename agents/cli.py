@@ -93,7 +93,7 @@ def quickstart_specs(limit: int, planner: str = "ggcnn") -> dict:
     two run the same episodes."""
     from agents.evaluation import protocol_spec
     from agents.learned import PRETRAINED_ACTOR, checkpoint_task_overrides
-    from agents.report import scene_settings
+    from multifinger.config import scene_settings
 
     scene = scene_settings(checkpoint_task_overrides(PRETRAINED_ACTOR))
     fields = {"planner": planner, "split": "test", "repeats": 1, "limit": limit}

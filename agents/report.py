@@ -46,6 +46,7 @@ import numpy as np
 from multifinger import stats
 from multifinger.atomic import atomic_write, atomic_write_json, atomic_write_text
 from multifinger.cli import output_folder, positive_int
+from multifinger.config import scene_settings
 
 SKIP_FOLDERS = {"__pycache__", "node_modules", "tb", "figures"}
 _SEED = re.compile(r"(^|[_-])seed\d+(?=$|[_-])")
@@ -369,12 +370,6 @@ def _r(x, nd: int = 6):
         return [_r(v, nd) for v in x]
     x = float(x)
     return None if not math.isfinite(x) else round(x, nd)
-
-
-def scene_settings(task_overrides: dict | None) -> dict:
-    """The scene settings among an evaluation's task overrides (dotted keys): its ``scene.*`` ones (empty: the shipped
-    scene)."""
-    return {k: v for k, v in (task_overrides or {}).items() if k.startswith("scene.")}
 
 
 def _is_synergy(spec: dict) -> bool:

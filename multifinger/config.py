@@ -244,6 +244,12 @@ def config_diff(config, base) -> dict:
     return out
 
 
+def scene_settings(task_overrides: Mapping | None) -> dict:
+    """The scene settings among a task's dotted overrides (:func:`apply_overrides`): its ``scene.*`` ones (empty:
+    the shipped scene)."""
+    return {k: v for k, v in (task_overrides or {}).items() if k.startswith("scene.")}
+
+
 def _leaves(root: type, settings, source: str, prefix: str = ""):
     """``(dotted key, value, annotation)`` of every setting in a nested mapping; a mapping under a dataclass
     field is opened."""
