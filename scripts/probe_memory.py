@@ -7,9 +7,10 @@ Gauss-Seidel on the same LCP and with Bullet's default iterative solver, so that
 the solver or ruled out.  For each solver it also prints what the finger model needs of it (docs/physics.md):
 the largest error of a free finger's bend joints 1 s after a 0.2 rad command (Dantzig: < 0.01 rad).
 
-Two more lines take the Dantzig cycle apart: the same rebuild with no physics step (a solver that never
-solved), and a world built once in which the object is loaded, stepped and removed again (no rebuild: the
-solver is never replaced).
+The last lines take the Dantzig cycle apart: the same rebuild with no physics step (a solver that never
+solved); the rebuild with the solver replaced once more halfway through the steps (Bullet's default solver,
+then Dantzig again: a second solver that has solved per cycle); and a world built once in which the object is
+loaded, stepped and removed again (no rebuild: the solver is never replaced).
 
     python scripts/probe_memory.py --cycles 200
 """
@@ -72,10 +73,12 @@ def _scene(solver: int | None) -> tuple[GraspScene, Callable[[], None]]:
     return scene, set_solver
 
 
-def growth_mb(solver: int | None, cycles: int, steps: int = 100, rebuild: bool = True) -> tuple[float, float]:
+def growth_mb(solver: int | None, cycles: int, steps: int = 100, rebuild: bool = True,
+              replace_halfway: bool = False) -> tuple[float, float]:
     """Growth of (C heap in use, resident memory) over ``cycles`` cycles on 10 test objects: rebuild the world,
     load an object, make ``steps`` physics steps; with ``rebuild=False`` the world is built once and each cycle
-    loads, steps and removes the object."""
+    loads, steps and removes the object; with ``replace_halfway`` the Dantzig solver is replaced by a new one
+    (through Bullet's default solver) after half of the steps."""
     scene, set_solver = _scene(solver)
     entries = objects.load_split("test")[:10]
     if not rebuild:
@@ -87,7 +90,11 @@ def growth_mb(solver: int | None, cycles: int, steps: int = 100, rebuild: bool =
             scene._build_world()
             set_solver()
         body = objects.load_object(scene.client, entries[i % 10], [0.4, -0.1, 0.03], [0, 0, 0, 1])
-        for _ in range(steps):
+        for k in range(steps):
+            if replace_halfway and k == steps // 2:
+                with _quiet_native_stdout():
+                    for kind in (pb.CONSTRAINT_SOLVER_LCP_SI, pb.CONSTRAINT_SOLVER_LCP_DANTZIG):
+                        pb.setPhysicsEngineParameter(constraintSolverType=kind, physicsClientId=scene.client)
             pb.stepSimulation(physicsClientId=scene.client)
         if not rebuild:
             pb.removeBody(body, physicsClientId=scene.client)
@@ -118,6 +125,8 @@ def free_finger_error_rad(solver: int | None, command_rad: float = 0.2) -> float
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cycles", type=int, default=200, help="cycles measured after the warm-up")
+    p.add_argument("--only-dantzig", action="store_true",
+                   help="only the lines that take the Dantzig cycle apart (and its own first line)")
     args = p.parse_args(argv)
     if args.cycles < 1:
         p.error(f"--cycles must be >= 1, got {args.cycles}")
@@ -128,10 +137,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"resident {rss:+7.2f} MB over {args.cycles} cycles")
 
     for name, solver in SOLVERS.items():
+        if args.only_dantzig and solver != pb.CONSTRAINT_SOLVER_LCP_DANTZIG:
+            continue
         print(f"{growth_line(name, solver)}; free finger off its 0.2 rad command by "
               f"{free_finger_error_rad(solver):.3f} rad after 1 s", flush=True)
     dantzig = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
     print(growth_line("Dantzig, rebuilt, no physics step", dantzig, steps=0), flush=True)
+    print(growth_line("Dantzig, rebuilt, replaced halfway", dantzig, replace_halfway=True), flush=True)
     print(growth_line("Dantzig, world kept, object removed", dantzig, rebuild=False), flush=True)
     print(growth_line("default, world kept, object removed", None, rebuild=False), flush=True)
     return 0
