@@ -148,12 +148,12 @@ def register(sub) -> None:
     ``quickstart`` to the ``multifinger`` parser."""
     from agents import media, report, train_cli  # `multifinger train` lives with the RL code; report and episode
     from agents.evaluation import SPLITS
+    from agents.registry import policy_names
     from agents.variants import GRIDS
 
     e = sub.add_parser("evaluate", help="the paper's test protocol for a policy",
                        description="The paper's test protocol (Sec. V) for a policy; resumes a matching --out.")
-    e.add_argument("--policy", required=True,
-                   help="baseline | random | constant | grasp_variant | sac | pretrained | masac | isac")
+    e.add_argument("--policy", required=True, help=" | ".join(policy_names()))
     e.add_argument("--split", default="test", choices=list(SPLITS), help="object split")
     e.add_argument("--repeats", type=positive_int, default=5, help="repetitions with different seeds (the paper's protocol: 5)")
     e.add_argument("--limit", type=positive_int, default=None, help="only the first N objects of the split (unset: all)")

@@ -266,12 +266,13 @@ def _episode(args: argparse.Namespace) -> None:
 def register(sub) -> None:
     """Add ``episode`` to the ``multifinger`` parser."""
     from agents.evaluation import SPLITS
+    from agents.registry import policy_names
 
     e = sub.add_parser("episode", help="replay one protocol episode as a keyframe strip, a GIF or an MP4",
                        description="Replays one episode of the paper's protocol (the evaluator's own code, so the "
                                    "same record as an evaluation's) and writes it from a camera beside the table: "
                                    "a keyframe strip (.png), a GIF or an MP4; --gui shows it in PyBullet's window.")
-    e.add_argument("--policy", required=True, help="baseline | random | constant | grasp_variant | sac | masac | isac")
+    e.add_argument("--policy", required=True, help=" | ".join(policy_names()))
     e.add_argument("--policy-arg", action="append", type=key_value, metavar="KEY=VALUE",
                    help="keyword argument of the policy, e.g. close_command_rad=0.4 for the baseline (repeatable)")
     e.add_argument("--checkpoint", type=existing_file, default=None,

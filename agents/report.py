@@ -246,20 +246,43 @@ def _seedless(path: str) -> str:
     return re.sub(r"seed\d+", "seed*", path)
 
 
+def _from_runs(path: str) -> str | None:
+    """``path`` from its last ``runs`` folder on (``runs/sac/seed0``), or None: how a run folder is named
+    whatever the machine or working directory it was written from (a summary may hold it relative, an
+    evaluation's spec absolute)."""
+    parts = Path(path).parts
+    if "runs" not in parts:
+        return None
+    i = len(parts) - 1 - parts[::-1].index("runs")
+    return "/".join(parts[i:])
+
+
+def _checkpoint_text(checkpoint: str) -> str:
+    """A row's config when its checkpoint's training run is not among the records: the checkpoint, seeds as
+    ``seed*``, from its ``runs`` folder on (no machine's absolute path)."""
+    return "checkpoint " + _seedless(_from_runs(checkpoint) or checkpoint)
+
+
 def build_rows(evals: list[Evaluation], trains: list[TrainRun], ceilings: list[CeilingRun]) -> tuple[list[Row], list[str]]:
     """Group the evaluations into rows and add one row per ceiling; returns ``(rows, notes)``."""
     notes: list[str] = []
     by_checkpoint: dict[str, TrainRun] = {}
+    by_run_name: dict[str, list[TrainRun]] = {}  # from the ``runs`` folder on (:func:`_from_runs`)
     for t in trains:
         final = t.summary.get("final_checkpoint")
         for key in ([os.path.normpath(str(Path(final).parent))] if final else []) + [str(t.folder)]:
             by_checkpoint.setdefault(key, t)
+        if final and _from_runs(str(Path(final).parent)):
+            by_run_name.setdefault(_from_runs(str(Path(final).parent)), []).append(t)
 
     def train_of(checkpoint: str) -> TrainRun | None:
-        for key in (os.path.normpath(str(Path(checkpoint).parent)), str(Path(checkpoint).resolve().parent)):
+        parent = Path(checkpoint).parent
+        for key in (os.path.normpath(str(parent)), str(parent.resolve())):
             if key in by_checkpoint:
                 return by_checkpoint[key]
-        return None
+        # the same run folder written from elsewhere, if it names one run (copies of one run hold one summary)
+        named = by_run_name.get(_from_runs(str(parent)) or "", [])
+        return named[0] if len({_canon(t.summary) for t in named}) == 1 else None
 
     groups: dict[tuple, list[tuple[Evaluation, TrainRun | None]]] = {}
     for ev in evals:
@@ -275,7 +298,7 @@ def build_rows(evals: list[Evaluation], trains: list[TrainRun], ceilings: list[C
             groups.setdefault(("scripted",) + common, []).append((ev, None))
         else:
             t = train_of(str(checkpoint))
-            recipe = _canon(_recipe(t.config)) if t else "checkpoint " + _seedless(str(checkpoint))
+            recipe = _canon(_recipe(t.config)) if t else _checkpoint_text(str(checkpoint))
             groups.setdefault(("learned",) + common + (recipe,), []).append((ev, t))
 
     rows: list[Row] = []
@@ -336,7 +359,7 @@ def _row(kind: str, chosen: list[tuple[Evaluation, TrainRun | None]], seeds: lis
         extra = _settings_text(first.spec)
         config = f"recipe {where}" + ("" if extra == "defaults" else f"; {extra}")
     else:
-        config = "checkpoint " + _seedless(str(first.spec["policy_kwargs"]["checkpoint"]))
+        config = _checkpoint_text(str(first.spec["policy_kwargs"]["checkpoint"]))
     return Row(name=first.label, kind=kind, policy=first.spec["policy"], config=config, spec=first.spec,
                runs=[ev.records for ev, _ in chosen], seeds=seeds, evals=[ev for ev, _ in chosen],
                trains=[t for _, t in chosen], sort_key=str(first.folder))

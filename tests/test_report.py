@@ -182,6 +182,22 @@ def test_a_copied_evaluation_is_counted_once(results, tmp_path):
     assert "eval_sac_seed1: the same episode records as" in notes and "left out" in notes
 
 
+def test_a_checkpoint_written_from_another_folder_finds_its_training_run(results, tmp_path):
+    # the evaluation names the checkpoint by an absolute path, its run's summary relative to the working directory
+    recs = [_rec(o, r, True) for o in TEST_IDS for r in (0, 1)]
+    _evaluation(results / "moved" / "eval_sac_seed0", _spec("sac", kwargs={"checkpoint": "/box/work/runs/moved/seed0/final.pt"}), recs)
+    _training(results / "moved" / "train_sac_seed0", 0, "runs/moved/seed0/final.pt")
+    config = results / "moved" / "train_sac_seed0" / "config.json"  # another recipe than paper/'s
+    config.write_text(json.dumps({**json.loads(config.read_text()), "total_steps": 400}))
+    # two different runs under one runs-relative name: neither is taken, and no machine path is shown
+    _evaluation(results / "twice" / "eval_sac_seed0", _spec("sac", kwargs={"checkpoint": "/box/work/runs/twice/seed0/final.pt"}), recs)
+    for name, seed in (("train_a_seed0", 0), ("train_b_seed1", 1)):
+        _training(results / "twice" / name, seed, "runs/twice/seed0/final.pt")
+    rows = {r["name"]: r for r in _report(results, tmp_path / "r")["rows"]}
+    assert rows["moved/sac"]["config"] == "recipe moved/train_sac_seed*/config.json" and rows["moved/sac"]["seeds"] == [0]
+    assert rows["twice/sac"]["config"] == "checkpoint runs/twice/seed*/final.pt"
+
+
 # ------------------------------------------------------------------ grasp parameters by object class
 # test objects by their smallest extent (cm): 110: 1.66, 60: 2.10 | 0: 2.50, 70: 2.52 | 30: 6.14, 10: 6.16; the
 # terciles of these six lie at 2.37 and 3.73 cm, so each pair is one class
