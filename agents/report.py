@@ -272,8 +272,9 @@ def build_rows(evals: list[Evaluation], trains: list[TrainRun], ceilings: list[C
         final = t.summary.get("final_checkpoint")
         for key in ([os.path.normpath(str(Path(final).parent))] if final else []) + [str(t.folder)]:
             by_checkpoint.setdefault(key, t)
-        if final and _from_runs(str(Path(final).parent)):
-            by_run_name.setdefault(_from_runs(str(Path(final).parent)), []).append(t)
+        name = _from_runs(str(Path(final).parent)) if final else None
+        if name:
+            by_run_name.setdefault(name, []).append(t)
 
     def train_of(checkpoint: str) -> TrainRun | None:
         parent = Path(checkpoint).parent

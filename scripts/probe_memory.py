@@ -136,12 +136,12 @@ def main(argv: list[str] | None = None) -> int:
         return (f"{name:36s} heap in use {heap:+7.2f} MB ({1024 * heap / args.cycles:+6.1f} KB per cycle), "
                 f"resident {rss:+7.2f} MB over {args.cycles} cycles")
 
+    dantzig = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
     for name, solver in SOLVERS.items():
-        if args.only_dantzig and solver != pb.CONSTRAINT_SOLVER_LCP_DANTZIG:
+        if args.only_dantzig and solver != dantzig:
             continue
         print(f"{growth_line(name, solver)}; free finger off its 0.2 rad command by "
               f"{free_finger_error_rad(solver):.3f} rad after 1 s", flush=True)
-    dantzig = pb.CONSTRAINT_SOLVER_LCP_DANTZIG
     print(growth_line("Dantzig, rebuilt, no physics step", dantzig, steps=0), flush=True)
     print(growth_line("Dantzig, rebuilt, replaced halfway", dantzig, replace_halfway=True), flush=True)
     print(growth_line("Dantzig, world kept, object removed", dantzig, rebuild=False), flush=True)
