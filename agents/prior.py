@@ -8,7 +8,7 @@ TorchRL-ready ``TensorDict`` — ``observation``, ``action`` and ``next`` (``obs
 ``tip_proximity`` (each finger's distance term of Eq. 9, for decomposed team rewards), ``done``, ``terminated``,
 ``truncated``) — with the reward a *given* training recipe would have paid:
 Eq. 9 with that recipe's ``RewardConfig`` plus its ``success_bonus`` on success, the observation cut
-to that recipe's layout, and the action re-expressed in that recipe's per-episode action map (the same grasp
+to that recipe's layout (the ``feedback`` layout's last slots recomputed from the previous decision's record), and the action re-expressed in that recipe's per-episode action map (the same grasp
 parameters; episodes whose grasp the recipe's map cannot express are left out and counted).  The dataset is saved as a memory-mapped TensorDict folder (:func:`save_prior`)
 and read back with :func:`load_prior`.
 
@@ -29,7 +29,8 @@ from multifinger.config import apply_overrides, config_diff
 from multifinger.objects import load_split
 from multifinger.reward import reward_terms
 from multifinger.stats import read_records
-from multifinger.task import ObservationLayout, TaskConfig, decision_reward, record_decisions, success_reward
+from multifinger.task import (FEEDBACK_SLOTS, ObservationLayout, TaskConfig, attempt_feedback, decision_reward,
+                              record_decisions, success_reward)
 
 PRIOR_META = "prior.json"
 
@@ -94,7 +95,13 @@ def build_prior(record_files: Iterable[str | Path], task: TaskConfig):
                         break
                 eq9 = reward_terms(np.asarray(d["tip_positions_m"]), np.asarray(d["object_centre_m"]),
                                    float(d["lift_height_m"]), task.reward)
-                steps.append((o[slots[d["layout"]][0]], a, eq9))
+                o = o[slots[d["layout"]][0]]
+                if len(o) < target.dim:  # the feedback slots, from the previous decision's record (zeros at the first)
+                    fb = np.zeros(len(FEEDBACK_SLOTS)) if not steps else attempt_feedback(
+                        steps[-1][1], prev["lift_height_m"], prev["tip_positions_m"], prev["object_centre_m"])
+                    o = np.concatenate([o, fb])
+                steps.append((o, a, eq9))
+                prev = d
             if len(steps) < len(decisions):  # one decision the recipe cannot express: the whole episode is left out
                 meta["outside_action_range"] += 1
                 continue
@@ -157,10 +164,13 @@ def _layout_slots(kind: str, target: ObservationLayout) -> tuple[list[int], list
     """Where the ``target`` layout's slots sit in a recorded ``kind`` observation (by name), and ``kind``'s names."""
     src = ObservationLayout(target.n_segments, kind).names()
     where = {n: i for i, n in enumerate(src)}
-    missing = [n for n in target.names() if n not in where]
+    wanted = target.names()
+    if target.kind == "feedback" and kind != "feedback":  # the feedback slots are recomputed from the records
+        wanted = wanted[: -len(FEEDBACK_SLOTS)]
+    missing = [n for n in wanted if n not in where]
     if missing:
         raise ValueError(f"recorded {kind!r} observations lack the slots {missing[:5]} of the recipe's layout")
-    return [where[n] for n in target.names()], src
+    return [where[n] for n in wanted], src
 
 
 def save_prior(td, meta: dict, out_dir: str | Path) -> Path:

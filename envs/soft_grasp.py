@@ -4,7 +4,8 @@ Observation: S of Eq. 7 by default, a flat float32 vector of 103 slots named by
 :class:`multifinger.task.ObservationLayout` (``env.unwrapped.observation_names``) — wrist (x, y, φ); the
 top-5 grasps, each (x, y, φ, Q), best first, rows of zeros (Q = 0) where the planner found fewer;
 κ (4 fingers × 10 segments, 1/m); τ (4 × 10, 1/m); κ and τ clipped to ±200.  ``TaskConfig(observation="full")``
-appends the wrist height, each grasp's z and the episode phase (110 slots).
+appends the wrist height, each grasp's z and the episode phase (110 slots); ``"feedback"`` (per-episode actions
+with re-grasps; privileged) adds how the previous attempt ended (119 slots).
 
 Action: A of Eq. 8 by default, a Box in [-1, 1]^6 mapped linearly: h = 11 cm + (a0 + 1)/2 · 9 cm,
 φ = (a1 + 1)/2 · π/2, f_i = −0.4 + (a_i + 1)/2 · 0.8 rad (bending reference per joint).  Values

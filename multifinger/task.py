@@ -22,8 +22,8 @@ from typing import Callable
 
 import numpy as np
 
-from multifinger.actions import (ACTION_MODES, EpisodeActionConfig, ResidualConfig, SynergyConfig, grasp_to_wrist_yaw,
-                                 make_action_map, synergy_close_and_lift)
+from multifinger.actions import (ACTION_MODES, EpisodeActionConfig, EpisodeMap, ResidualConfig, SynergyConfig,
+                                 grasp_to_wrist_yaw, make_action_map, synergy_close_and_lift)
 from multifinger.config import SceneConfig
 from multifinger.gripper import NUM_FINGERS
 from multifinger.reward import RewardConfig, RewardTerms, reward_terms
@@ -58,7 +58,8 @@ class TaskConfig:
     phi_residual_rad: float | None = None  # ours, absolute map only: None = Eq. 8's φ ∈ [0, π/2]; R = φ is the best
     #                                        grasp's wrist yaw + a1·R, clipped to [0, π/2] (a residual on the plan)
     observe_phase: bool = False  # ours: append t / max_steps to S (the residual map's base depends on t)
-    observation: str = "paper"  # "paper" = S of Eq. 7; "full" (ours) adds heights and the phase: ObservationLayout
+    observation: str = "paper"  # "paper" = S of Eq. 7; "full" (ours) adds heights and the phase; "feedback" (ours,
+    #                             privileged) adds how the previous grasp attempt ended: ObservationLayout
     residual: ResidualConfig = field(default_factory=ResidualConfig)
     synergy: SynergyConfig = field(default_factory=SynergyConfig)
     episode_action: EpisodeActionConfig = field(default_factory=EpisodeActionConfig)
@@ -87,9 +88,24 @@ class TaskConfig:
         if self.episode_action.attempts != 1 and self.action_mode != "episode":
             raise ValueError(f"episode_action.attempts = {self.episode_action.attempts} counts the decisions of the "
                              f"per-episode action map and needs action_mode 'episode', not {self.action_mode!r}")
+        if self.observation == "feedback" and (self.action_mode != "episode" or self.episode_action.attempts < 2):
+            raise ValueError(f"observation 'feedback' tells a grasp decision how the previous attempt ended and needs "
+                             f"action_mode 'episode' with episode_action.attempts >= 2, not {self.action_mode!r} with "
+                             f"{self.episode_action.attempts}")
 
 
-OBSERVATIONS = ("paper", "full")
+OBSERVATIONS = ("paper", "full", "feedback")
+# the "feedback" layout's last slots (ours, privileged: the object's pose): how the previous grasp attempt of the
+# episode ended — its action (the per-episode map's 7 values), the object's height above its rest height and the
+# fingertips' mean distance from the object's centre after its lift; zeros at an episode's first decision
+FEEDBACK_SLOTS = tuple(f"last_{n}" for n in EpisodeMap.names) + ("last_lift_m", "last_tip_distance_m")
+
+
+def attempt_feedback(action, lift_height_m: float, tip_positions_m, object_centre_m) -> np.ndarray:
+    """The ``feedback`` layout's slots after an attempt (:data:`FEEDBACK_SLOTS`): its action, the object's lift (m,
+    clipped to ±1) and the tips' mean distance from the object's centre (m, clipped to [0, 1])."""
+    d = np.linalg.norm(np.asarray(tip_positions_m, float) - np.asarray(object_centre_m, float), axis=1).mean()
+    return np.concatenate([np.asarray(action, float), [np.clip(lift_height_m, -1.0, 1.0), min(float(d), 1.0)]])
 
 
 @dataclass(frozen=True)
@@ -102,6 +118,8 @@ class ObservationLayout:
     independently observed as well as controlled quantity"; Eq. 6 gives every grasp a z): the wrist
     height and each grasp's z (the surface height at the grasp pixel, from the depth image through
     the camera model), then the episode phase t / T.  ``phase`` appends only the phase to ``paper``.
+    ``feedback`` (ours, privileged: it reads the object's pose) is ``full`` followed by :data:`FEEDBACK_SLOTS`,
+    how the episode's previous grasp attempt ended (the per-episode action map with re-grasps only).
     """
 
     n_segments: int = 10
@@ -123,8 +141,10 @@ class ObservationLayout:
     @property
     def extras(self) -> list[str]:
         """Names of the slots after τ."""
-        out = ["wrist_height"] + [f"grasp{k}_z" for k in range(NUM_GRASPS)] if self.kind == "full" else []
-        return out + (["episode_phase"] if self.phase or self.kind == "full" else [])
+        full = self.kind in ("full", "feedback")
+        out = ["wrist_height"] + [f"grasp{k}_z" for k in range(NUM_GRASPS)] if full else []
+        out += ["episode_phase"] if self.phase or full else []
+        return out + (list(FEEDBACK_SLOTS) if self.kind == "feedback" else [])
 
     def names(self) -> list[str]:
         """The name of every slot."""
@@ -175,12 +195,15 @@ class ObservationLayout:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-slot (low, high): positions within ±1 m, wrist yaw ±π, grasp yaw [0, π], Q [0, 1], κ/τ ±200 1/m,
-        heights [0, 1] m, phase [0, 1]."""
+        heights [0, 1] m, phase [0, 1]; feedback: the action's [−1, 1], lift ±1 m, tip distance [0, 1] m."""
         low = [-1.0, -1.0, -math.pi] + [-1.0, -1.0, 0.0, 0.0] * NUM_GRASPS
         high = [1.0, 1.0, math.pi] + [1.0, 1.0, math.pi, 1.0] * NUM_GRASPS
         n = 2 * NUM_FINGERS * self.n_segments
-        k = len(self.extras)
-        return np.array(low + [-KT_CLIP] * n + [0.0] * k, np.float32), np.array(high + [KT_CLIP] * n + [1.0] * k, np.float32)
+        fb = len(FEEDBACK_SLOTS) if self.kind == "feedback" else 0
+        k = len(self.extras) - fb
+        low += [-KT_CLIP] * n + [0.0] * k + [-1.0] * (fb - 1) + [0.0] * min(fb, 1)
+        high += [KT_CLIP] * n + [1.0] * k + [1.0] * fb
+        return np.array(low, np.float32), np.array(high, np.float32)
 
 
 GRASP_FIELDS = ("x", "y", "yaw", "q")  # per grasp in S (paper Eq. 6-7: G = [(x, y), φ, Q])
@@ -221,8 +244,9 @@ class PickPlaceTask:
         self.n_segments = self.config.scene.gripper.segments_per_finger
         self.layout = ObservationLayout.of(self.config)
         self.obs_dim = self.layout.dim
-        self._observe_heights = self.layout.kind == "full"  # read once: observation() runs every step
+        self._observe_heights = self.layout.kind in ("full", "feedback")  # read once: observation() runs every step
         self._observe_phase = "episode_phase" in self.layout.extras
+        self._feedback = np.zeros(len(FEEDBACK_SLOTS) if self.layout.kind == "feedback" else 0)  # of the last attempt
         self._records_decisions = self.config.action_mode == "episode"  # each step is a grasp decision to record
         self.t = 0
         self.grasps: list = []
@@ -250,6 +274,7 @@ class PickPlaceTask:
         """Start an episode on ``object_id``: settle, one image, plan, wrist over the best grasp."""
         sc, clock = self.scene, time.perf_counter
         self.t, self.max_lift_m, self.grasps, self.decisions = 0, 0.0, [], []
+        self._feedback[:] = 0.0
         t0 = clock()
         sc.reset(object_id, seed=seed)
         t1 = clock()
@@ -307,6 +332,9 @@ class PickPlaceTask:
             self.decisions[-1].update(tip_positions_m=self.scene.tip_positions().tolist(),
                                       object_centre_m=self.scene.object_state().centre_m.tolist(),
                                       lift_height_m=self.scene.lift_height_m())
+            if len(self._feedback):  # what the next decision is told of this attempt
+                d = self.decisions[-1]
+                self._feedback[:] = attempt_feedback(a, d["lift_height_m"], d["tip_positions_m"], d["object_centre_m"])
         truncated = self.action_map.episode_over(self)
         terms = self.reward_terms()
         if self._records_decisions:
@@ -342,6 +370,7 @@ class PickPlaceTask:
             parts += [[pos[2]], np.clip(z, 0.0, 1.0)]
         if self._observe_phase:
             parts.append([min(self.t / self.steps_per_episode, 1.0)])
+        parts.append(self._feedback)
         return np.concatenate(parts).astype(np.float32)
 
     def observation_safe(self) -> np.ndarray:

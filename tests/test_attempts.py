@@ -132,3 +132,43 @@ def test_prior_data_pay_eq9_once_per_episode(runs, tmp_path):
     np.testing.assert_allclose(td["next", "reward"][:, 0].numpy(), np.float32(expected), rtol=1e-6)
     np.testing.assert_allclose(td["next", "tip_proximity"].numpy(),
                                np.float32([[0.0] * 4, eq9[1].tip_proximity, eq9[2].tip_proximity]), rtol=1e-6)
+
+
+FEEDBACK = dataclasses.replace(TWO, observation="feedback")
+
+
+def test_the_feedback_layout_needs_re_grasps():
+    for bad in (ONE, TaskConfig()):
+        with pytest.raises(ValueError, match="observation 'feedback' .*episode_action.attempts >= 2"):
+            dataclasses.replace(bad, observation="feedback")
+    low, high = ObservationLayout.of(FEEDBACK).bounds()
+    names = ObservationLayout.of(FEEDBACK).names()
+    assert names[: ObservationLayout.of(TWO).dim] == ObservationLayout.of(TWO).names()  # "full", then the feedback
+    assert names[-9:] == ["last_yaw", "last_reach", "last_close_time", "last_f0", "last_f1", "last_f2", "last_f3",
+                          "last_lift_m", "last_tip_distance_m"]
+    assert low[-9:].tolist() == [-1.0] * 8 + [0.0] and high[-9:].tolist() == [1.0] * 9
+
+
+def test_the_second_decision_is_told_how_the_first_attempt_ended(runs, tmp_path):
+    """The same episode in the feedback layout: the physics are the full layout's bit for bit, the first decision
+    sees zeros, the second the first attempt's action, lift and tip distance (computed here by hand from the
+    record), and prior data built from the full layout's records give exactly what the env observed."""
+    task = PickPlaceTask(FEEDBACK)
+    rec = run_episode(task, make_policy("constant", action=OPEN_HAND), TRAIN_ID, 0, 7)
+    task.scene.close()
+    full = runs["open", 2]
+    strip = lambda r: {k: v for k, v in r.items() if k not in ("transitions", "duration_s")}  # noqa: E731
+    assert strip(rec) == strip(full)
+    first, second = (np.asarray(d["observation"], np.float32) for d in rec["transitions"])
+    n = ObservationLayout.of(TWO).dim
+    for got, want in zip(rec["transitions"], full["transitions"]):
+        assert got["observation"][:n] == want["observation"]
+    d0 = full["transitions"][0]
+    tips = np.asarray(d0["tip_positions_m"])
+    dist = np.mean([np.sqrt(np.sum((t - np.asarray(d0["object_centre_m"])) ** 2)) for t in tips])
+    assert first[n:].tolist() == [0.0] * 9
+    np.testing.assert_array_equal(second[n:], np.float32(OPEN_HAND + [d0["lift_height_m"], dist]))
+    assert 0.0 < dist < 0.3 and abs(d0["lift_height_m"]) < 0.01  # the open hand lifted nothing
+    td, _ = build_prior([_records_file(tmp_path, full)], FEEDBACK)
+    np.testing.assert_array_equal(td["observation"].numpy(), np.stack([first, second]))
+    np.testing.assert_array_equal(td["next", "observation"][0].numpy(), second)
