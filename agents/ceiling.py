@@ -57,6 +57,37 @@ def variant_spec(v: GraspVariant, split: str, repeats: int, limit: int | None, p
                                                       **(map_overrides or {}), **(settings or {})})
 
 
+def add_variant_arguments(p, variant: str, split: str, repeats: int, limit: int | None) -> None:
+    """The options of a probe that runs one variant of the grid on a split (defaults as given):
+    ``--variant --split --repeats --limit --set``; :func:`variant_spec_from_arguments` reads them."""
+    from agents.variants import DEFAULT_GRID
+    from multifinger.cli import key_value
+
+    p.add_argument("--variant", default=variant, choices=sorted(v.name for v in DEFAULT_GRID))
+    p.add_argument("--split", default=split, choices=("train", "test"))
+    p.add_argument("--repeats", type=int, default=repeats)
+    p.add_argument("--limit", type=int, default=limit, help="first N objects of the split")
+    p.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE", help="an episode setting, e.g. scene.*")
+
+
+def variant_spec_from_arguments(p, a) -> tuple[EvalSpec, dict]:
+    """The evaluation spec of :func:`add_variant_arguments`' options in ``a`` and those options as a dict; a bad
+    value ends the command through ``p.error`` (one line, exit status 2)."""
+    from agents.variants import DEFAULT_GRID
+    from multifinger.cli import parse_key_values, task_config_from_overrides
+
+    if a.repeats < 1 or (a.limit is not None and a.limit < 1):
+        p.error(f"--repeats and --limit must be >= 1, got {a.repeats}, {a.limit}")
+    settings = parse_key_values(a.set, "--set")
+    try:
+        task_config_from_overrides(settings)  # every value checked before anything runs
+        spec = variant_spec({v.name: v for v in DEFAULT_GRID}[a.variant], a.split, a.repeats, a.limit,
+                            settings=settings)
+    except ValueError as exc:
+        p.error(str(exc))
+    return spec, {"variant": a.variant, "split": a.split, "repeats": a.repeats, "limit": a.limit, "settings": settings}
+
+
 def run_ceiling(out_dir: str | Path, split: str = "test", repeats: int = 5, limit: int | None = None, workers: int = 1,
                 grid: Grid = GRIDS["default"], progress: bool = True, variants: list[str] | None = None,
                 settings: dict | None = None) -> dict:

@@ -143,19 +143,12 @@ def collect(spec, progress: bool = True) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments, run the episodes (or read earlier readings), print the AUCs and one JSON line."""
-    from agents.ceiling import variant_spec
-    from agents.variants import DEFAULT_GRID
+    from agents.ceiling import add_variant_arguments, variant_spec_from_arguments
     from multifinger.atomic import atomic_write_json
-    from multifinger.cli import key_value, parse_key_values, task_config_from_overrides
 
-    variants = {v.name: v for v in DEFAULT_GRID}
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--variant", default="F0.4_reach6_2s", choices=sorted(variants))
-    p.add_argument("--split", default="train", choices=("train", "test"))
-    p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--limit", type=int, default=None, help="first N objects of the split")
-    p.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE", help="an episode setting, e.g. scene.*")
+    add_variant_arguments(p, variant="F0.4_reach6_2s", split="train", repeats=2, limit=None)
     p.add_argument("--out", type=Path, default=Path("runs/grasp-feedback.json"), help="where the readings are written")
     p.add_argument("--readings", type=Path, default=None, help="analyse the readings of an earlier run instead")
     a = p.parse_args(argv)
@@ -164,16 +157,8 @@ def main(argv: list[str] | None = None) -> None:
             p.error(f"--readings {a.readings}: no such file")
         data = json.loads(a.readings.read_text())
     else:
-        if a.repeats < 1 or (a.limit is not None and a.limit < 1):
-            p.error(f"--repeats and --limit must be >= 1, got {a.repeats}, {a.limit}")
-        settings = parse_key_values(a.set, "--set")
-        try:
-            task_config_from_overrides(settings)
-            spec = variant_spec(variants[a.variant], a.split, a.repeats, a.limit, settings=settings)
-        except ValueError as exc:
-            p.error(str(exc))
-        data = {"variant": a.variant, "split": a.split, "repeats": a.repeats, "limit": a.limit, "settings": settings,
-                "rows": collect(spec)}
+        spec, setup = variant_spec_from_arguments(p, a)
+        data = setup | {"rows": collect(spec)}
         atomic_write_json(a.out, data, indent=None)
     out = {k: data[k] for k in ("variant", "split", "repeats", "limit", "settings")} | analyse(data["rows"])
     for k, v in out.items():

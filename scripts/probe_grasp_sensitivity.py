@@ -11,7 +11,7 @@ before the wrist camera's image, the object is moved
 
 * ``--shifts-mm D ...``: by ``D`` mm along the table in a direction drawn from the episode's seed (``0``
   teleports it onto its own pose: the geometry is unchanged and only the solver's contact state is reset);
-* ``--yaws-deg A ...``: by ``A`` degrees about the vertical through its centre;
+* ``--yaws-deg A ...``: by ``A`` degrees about the vertical through its base frame's origin;
 
 then the episode goes on unchanged (plan, grasp, scripted place, judgement).  For each perturbation it prints
 the success rate, the share of episodes whose outcome differs from the reference (*flips*, 95 % bootstrap CI
@@ -162,42 +162,28 @@ def print_table(s: dict) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Parse the arguments, run (or read) the reference and the perturbed runs, print the table and one JSON line."""
-    from agents.ceiling import variant_spec
-    from agents.variants import DEFAULT_GRID
-    from multifinger.cli import key_value, parse_key_values, task_config_from_overrides
+    from agents.ceiling import add_variant_arguments, variant_spec_from_arguments
+    from multifinger.atomic import atomic_write_json
 
-    variants = {v.name: v for v in DEFAULT_GRID}
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--variant", default="F0.4_2s_grasp1", choices=sorted(variants))
-    p.add_argument("--split", default="test", choices=("train", "test"))
-    p.add_argument("--repeats", type=int, default=1)
-    p.add_argument("--limit", type=int, default=50, help="first N objects of the split")
+    add_variant_arguments(p, variant="F0.4_2s_grasp1", split="test", repeats=1, limit=50)
     p.add_argument("--shifts-mm", type=float, nargs="*", default=[0.0, 0.1, 1.0])
     p.add_argument("--yaws-deg", type=float, nargs="*", default=[0.5])
-    p.add_argument("--set", action="append", type=key_value, metavar="KEY=VALUE", help="an episode setting, e.g. scene.*")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("runs/grasp-sensitivity"), help="one folder of records per run")
     a = p.parse_args(argv)
-    if a.repeats < 1 or a.limit < 1 or a.workers < 1:
-        p.error(f"--repeats, --limit and --workers must be >= 1, got {a.repeats}, {a.limit}, {a.workers}")
+    if a.workers < 1:
+        p.error(f"--workers must be >= 1, got {a.workers}")
     bad = [v for v in a.shifts_mm + a.yaws_deg if not (math.isfinite(v) and v >= 0)]
     if bad:
         p.error(f"--shifts-mm and --yaws-deg take finite amounts >= 0, got {bad[0]}")
     if a.out.exists() and not a.out.is_dir():
         p.error(f"--out {a.out}: exists and is not a folder")
-    settings = parse_key_values(a.set, "--set")
-    try:
-        task_config_from_overrides(settings)
-        spec = variant_spec(variants[a.variant], a.split, a.repeats, a.limit, settings=settings)
-    except ValueError as exc:
-        p.error(str(exc))
-    setup = {"variant": a.variant, "split": a.split, "repeats": a.repeats, "limit": a.limit, "settings": settings}
+    spec, setup = variant_spec_from_arguments(p, a)
     meta = a.out / "meta.json"
     if meta.is_file() and json.loads(meta.read_text()) != setup:
         p.error(f"--out {a.out}: holds a run of other settings ({meta}); choose another folder")
-    from multifinger.atomic import atomic_write_json
-
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(meta, setup)
     records = collect(spec, [None] + perturbations(a.shifts_mm, a.yaws_deg), a.out, a.workers)
