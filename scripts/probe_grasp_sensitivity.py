@@ -17,8 +17,9 @@ then the episode goes on unchanged (plan, grasp, scripted place, judgement).  Fo
 the success rate, the share of episodes whose outcome differs from the reference (*flips*, 95 % bootstrap CI
 over objects), the paired difference from the reference, and the share of episodes that the reference or
 the perturbed run wins (a two-member "ceiling" made of one grasp and a jitter); finally the share that any
-of the runs wins.  The records (one folder per run, in the evaluator's format) go to ``--out``; an existing
-``--out`` is read again, not rerun.  The last line is one JSON object.
+of the runs wins.  The records (one folder per run, in the evaluator's format) and ``summary.json`` go to
+``--out``; runs whose records exist there are read again, not rerun.  The last line is one JSON object (the
+summary).
 
     python scripts/probe_grasp_sensitivity.py --split test --limit 50 --variant F0.4_2s_grasp1 \\
         --set scene.gripper.joint_speed_radps=3.0 --workers 2 --out runs/grasp-sensitivity/test-js3
@@ -188,6 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     atomic_write_json(meta, setup)
     records = collect(spec, [None] + perturbations(a.shifts_mm, a.yaws_deg), a.out, a.workers)
     s = setup | analyse(records)
+    atomic_write_json(a.out / "summary.json", s)
     print_table(s)
     print(json.dumps(s))
 

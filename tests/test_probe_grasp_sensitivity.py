@@ -80,6 +80,7 @@ def test_the_reference_is_the_evaluators_episode_and_a_perturbation_changes_it(t
     probe.main(["--limit", "1", "--shifts-mm", "1", "--yaws-deg", "--out", str(out)])
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["episodes"] == 1 and list(summary["runs"]) == ["shift_mm=1"]
+    assert json.loads((out / "summary.json").read_text()) == summary
     ref = [json.loads(x) for x in (out / "reference" / "episodes.jsonl").read_text().splitlines()]
     moved = [json.loads(x) for x in (out / "shift_mm=1" / "episodes.jsonl").read_text().splitlines()]
     spec = variant_spec({v.name: v for v in DEFAULT_GRID}["F0.4_2s_grasp1"], "test", 1, 1)
