@@ -114,3 +114,23 @@ def test_an_out_folder_of_other_settings_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         probe.main(["--out", str(out)])
     assert exc.value.code == 2 and "other settings" in capsys.readouterr().err
+
+
+COMMITTED = Path(__file__).resolve().parents[1] / "results" / "grasp-ceiling"
+
+
+@pytest.mark.parametrize("run, grid", [("sensitivity-js3", "test-js3"), ("sensitivity-reach6", "test-x5")])
+def test_the_committed_summaries_are_their_records_on_the_grids_episodes(run, grid):
+    """results/grasp-ceiling/sensitivity-*: summary.json is the analysis of the committed records (every run,
+    the reference included, on repetition 0 of the grid's episodes of that variant: same objects and seeds)."""
+    from multifinger.stats import read_records
+
+    src = COMMITTED / run
+    summary = json.loads((src / "summary.json").read_text())
+    names = ["reference"] + [probe.run_name(p) for p in probe.perturbations([0.0, 0.1, 1.0], [0.5])]
+    records = {n: read_records(src / n / "episodes.jsonl") for n in names}
+    assert summary == json.loads((src / "meta.json").read_text()) | probe.analyse(records)
+    grid_keys = sorted((r["object_id"], r["seed"]) for r in read_records(
+        COMMITTED / grid / "variants" / summary["variant"] / "episodes.jsonl") if r["repeat"] == 0)
+    for recs in records.values():
+        assert sorted((r["object_id"], r["seed"]) for r in recs) == grid_keys
