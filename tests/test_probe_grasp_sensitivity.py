@@ -127,8 +127,7 @@ def test_the_committed_summaries_are_their_records_on_the_grids_episodes(run, gr
 
     src = COMMITTED / run
     summary = json.loads((src / "summary.json").read_text())
-    names = ["reference"] + [probe.run_name(p) for p in probe.perturbations([0.0, 0.1, 1.0], [0.5])]
-    records = {n: read_records(src / n / "episodes.jsonl") for n in names}
+    records = {n: read_records(src / n / "episodes.jsonl") for n in ["reference", *summary["runs"]]}
     assert summary == json.loads((src / "meta.json").read_text()) | probe.analyse(records)
     grid_keys = sorted((r["object_id"], r["seed"]) for r in read_records(
         COMMITTED / grid / "variants" / summary["variant"] / "episodes.jsonl") if r["repeat"] == 0)
