@@ -97,6 +97,9 @@ class GripperConfig:
     alternating_axes: bool = True  # SoMo: bend and side joints alternate along the finger
     lateral_friction: float = 0.8  # paper Sec. III-A
     restitution: float = 0.7  # paper Sec. III-A
+    spinning_friction_m: float = 0.0  # ours: Bullet's default (point contacts); > 0 resists twisting in the pinch, as a soft pad's contact patch does
+    contact_stiffness_npm: float | None = None  # ours: None = Bullet's rigid contacts; a value (with the damping) makes every finger contact a spring
+    contact_damping_nspm: float | None = None
     bend_torque_limit_nm: float = 0.15  # ours, tuned: the lift rig's 0.06 held 5/20 in the lift test, 0.15 held 12/20 (docs/physics.md)
     side_torque_limit_nm: float = 0.04  # ours, tuned on the baseline protocol (first 40 test objects): 0.02 15%, 0.04 25%, 0.08 12.5%, 0.2 2.5%
     joint_speed_radps: float = 1.0  # the lift rig's
@@ -110,6 +113,13 @@ class GripperConfig:
                         "segment_thickness_m", "segment_width_m", "segment_mass_kg", "tip_radius_m",
                         "tip_mass_kg", "bend_torque_limit_nm", "side_torque_limit_nm", "joint_speed_radps",
                         "servo_position_gain", "servo_velocity_gain")
+        if not (math.isfinite(self.spinning_friction_m) and self.spinning_friction_m >= 0):
+            raise ValueError(f"GripperConfig.spinning_friction_m must be a finite number >= 0, got {self.spinning_friction_m!r}")
+        soft = (self.contact_stiffness_npm, self.contact_damping_nspm)
+        if (soft[0] is None) != (soft[1] is None):
+            raise ValueError(f"contact_stiffness_npm and contact_damping_nspm are set together or not at all, got {soft}")
+        if soft[0] is not None:
+            _check_positive(self, "contact_stiffness_npm", "contact_damping_nspm")
         if not self.command_min_rad < 0 < self.command_max_rad:
             raise ValueError(
                 f"command range must contain 0, got [{self.command_min_rad}, {self.command_max_rad}]"

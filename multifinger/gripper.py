@@ -91,10 +91,14 @@ class SoftGripper:
         self.commands = np.zeros(NUM_FINGERS)
 
     def configure_contacts(self) -> None:
-        """Friction 0.8 and restitution 0.7 on every segment and tip (paper Sec. III-A)."""
+        """Friction 0.8 and restitution 0.7 on every segment and tip (paper Sec. III-A); the spinning friction and,
+        if set, the soft-contact spring of :class:`GripperConfig` (ours, off by default)."""
+        cfg = self.config
+        soft = {} if cfg.contact_stiffness_npm is None else {"contactStiffness": cfg.contact_stiffness_npm,
+                                                            "contactDamping": cfg.contact_damping_nspm}
         for link in self._all_links + [self.palm_link]:
-            pb.changeDynamics(self.body, link, lateralFriction=self.config.lateral_friction,
-                              restitution=self.config.restitution, physicsClientId=self.client)
+            pb.changeDynamics(self.body, link, lateralFriction=cfg.lateral_friction, restitution=cfg.restitution,
+                              spinningFriction=cfg.spinning_friction_m, physicsClientId=self.client, **soft)
 
     def validate_commands(self, commands) -> np.ndarray:
         """Check a 4-vector of finger commands (rad) against the documented range."""

@@ -16,6 +16,7 @@ from agents.common import TrainConfig, config_from_args, config_from_dict, task_
 from agents.masac import MASACConfig
 from agents.sac import SACConfig
 from agents.train_cli import build_parser, build_run_config
+from multifinger.config import GripperConfig
 from multifinger.task import TaskConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,3 +222,14 @@ def test_train_help_lists_at_most_ten_options(monkeypatch, capsys):
                if line.startswith("  -")]
     assert options == ["-h", "--algo", "--config", "--set", "--seed", "--steps", "--out", "--resume", "--no-progress"]
     assert len(options) <= 10
+
+
+@pytest.mark.parametrize("settings, needle", [
+    ({"spinning_friction_m": -0.001}, "spinning_friction_m must be a finite number >= 0, got -0.001"),
+    ({"contact_stiffness_npm": 2000.0}, "set together or not at all, got (2000.0, None)"),
+    ({"contact_stiffness_npm": 0.0, "contact_damping_nspm": 30.0}, "contact_stiffness_npm must be a positive"),
+])
+def test_bad_contact_settings_are_refused_naming_the_value(settings, needle) -> None:
+    with pytest.raises(ValueError) as err:
+        GripperConfig(**settings)
+    assert needle in str(err.value)

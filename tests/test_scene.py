@@ -627,3 +627,23 @@ def test_palm_frame_segment_points_match_bullet_link_frames(scene) -> None:
     pos, rot = scene.arm.tool_pose()
     bullet_local = (scene.segment_points() - pos) @ rot
     np.testing.assert_allclose(local, bullet_local, atol=5e-7)
+
+
+def test_contact_settings_reach_every_finger_link(scene) -> None:
+    """The gripper's contact settings are what Bullet reports for every segment, tip and the palm: by default point
+    contacts (spinning friction 0) that are rigid (Bullet's -1 for no contact spring); set, the given values."""
+    def dynamics(s: GraspScene) -> np.ndarray:
+        g = s.gripper
+        links = [int(i) for i in g.segment_links.reshape(-1)] + [int(i) for i in g.tip_links] + [g.palm_link]
+        info = [pb.getDynamicsInfo(s.robot, link, physicsClientId=s.client) for link in links]
+        return np.array([(d[1], d[7], d[8], d[9]) for d in info])  # lateral, spinning friction, damping, stiffness
+
+    assert len(dynamics(scene)) == 4 * (scene.config.gripper.segments_per_finger + 1) + 1
+    np.testing.assert_array_equal(dynamics(scene), [[0.8, 0.0, -1.0, -1.0]] * len(dynamics(scene)))
+    cfg = scene.config
+    soft = GraspScene(dataclasses.replace(cfg, gripper=dataclasses.replace(
+        cfg.gripper, spinning_friction_m=0.004, contact_stiffness_npm=2000.0, contact_damping_nspm=30.0)))
+    try:
+        np.testing.assert_allclose(dynamics(soft), [[0.8, 0.004, 30.0, 2000.0]] * len(dynamics(soft)))
+    finally:
+        soft.close()
