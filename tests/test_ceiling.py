@@ -209,7 +209,8 @@ def _variant_spec(grid: str, variant: str, settings: dict | None = None):
 @pytest.mark.parametrize("run, grid, repeats, settings", [
     ("test-x5", "default", 5, None), ("train-x5", "default", 5, None),
     ("train-longer-closes", "longer-closes", 2, None),
-    ("test-js3", "default", 5, {"scene.gripper.joint_speed_radps": 3.0})])
+    ("test-js3", "default", 5, {"scene.gripper.joint_speed_radps": 3.0}),
+    ("test-js3-fric1.2", "default", 5, {"scene.gripper.joint_speed_radps": 3.0, "scene.gripper.lateral_friction": 1.2})])
 def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats, settings):
     """results/grasp-ceiling/<run>: the summary (synergy, best fixed, ceiling, held-out choice) is what the
     committed per-variant records give, and every variant ran with the run's settings."""
@@ -294,3 +295,21 @@ def test_committed_faster_servo_runs_are_the_grid_variants_in_that_scene(split, 
     assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))  # as meta.json stores it
     assert _episode_keys(src / "episodes.jsonl") == \
         _episode_keys(COMMITTED / "grasp-ceiling" / same_scene_shipped / "variants" / "synergy" / "episodes.jsonl")
+
+
+FRICTION = {"scene.gripper.joint_speed_radps": 3.0, "scene.gripper.lateral_friction": 1.2}
+
+
+@pytest.mark.parametrize("run, grid, variant", [("test-js3-fric1.2", "default", v.name) for v in GRIDS["default"].variants]
+                         + [("train-retry-js3-fric1.2", "retry", v.name) for v in GRIDS["retry"].variants])
+def test_committed_friction_runs_are_the_grid_variants_on_the_faster_servo_runs_episodes(run, grid, variant):
+    """results/grasp-ceiling/*-js3-fric1.2: grid variants with 3 rad/s servos and finger friction 1.2, the spec of
+    ``multifinger ceiling --set ...`` with those two settings, on the episodes (same objects, repetitions and
+    seeds) of the same grid at friction 0.8, so that the two scenes are paired episode by episode."""
+    src = COMMITTED / "grasp-ceiling" / run / "variants" / variant
+    spec = json.loads((src / "meta.json").read_text())["spec"]
+    expected = _variant_spec(grid, variant, FRICTION)
+    assert spec["task_overrides"] == expected.task_overrides
+    assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))
+    assert _episode_keys(src / "episodes.jsonl") == _episode_keys(
+        COMMITTED / "grasp-ceiling" / run.replace("-fric1.2", "") / "variants" / variant / "episodes.jsonl")

@@ -119,7 +119,11 @@ def test_an_out_folder_of_other_settings_is_refused(tmp_path, capsys):
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "grasp-ceiling"
 
 
-@pytest.mark.parametrize("run, grid", [("sensitivity-js3", "test-js3"), ("sensitivity-reach6", "test-x5")])
+SETTINGS_RUNS = sorted(p.relative_to(COMMITTED).as_posix() for p in (COMMITTED / "sensitivity-settings").iterdir())
+
+
+@pytest.mark.parametrize("run, grid", [("sensitivity-js3", "test-js3"), ("sensitivity-reach6", "test-x5")]
+                         + [(run, "test-js3") for run in SETTINGS_RUNS])
 def test_the_committed_summaries_are_their_records_on_the_grids_episodes(run, grid):
     """results/grasp-ceiling/sensitivity-*: summary.json is the analysis of the committed records (every run,
     the reference included, on repetition 0 of the grid's episodes of that variant: same objects and seeds)."""
