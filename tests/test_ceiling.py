@@ -301,7 +301,8 @@ FRICTION = {"scene.gripper.joint_speed_radps": 3.0, "scene.gripper.lateral_frict
 
 
 @pytest.mark.parametrize("run, grid, variant", [("test-js3-fric1.2", "default", v.name) for v in GRIDS["default"].variants]
-                         + [("train-retry-js3-fric1.2", "retry", v.name) for v in GRIDS["retry"].variants])
+                         + [("train-retry-js3-fric1.2", "retry", v.name) for v in GRIDS["retry"].variants]
+                         + [("test-retry-js3-fric1.2", "retry", v) for v in ("synergy", "F0.4_reach6_2s")])
 def test_committed_friction_runs_are_the_grid_variants_on_the_faster_servo_runs_episodes(run, grid, variant):
     """results/grasp-ceiling/*-js3-fric1.2: grid variants with 3 rad/s servos and finger friction 1.2, the spec of
     ``multifinger ceiling --set ...`` with those two settings, on the episodes (same objects, repetitions and

@@ -167,3 +167,34 @@ def test_export_actor_refuses_what_is_no_training_run_in_one_line(case, tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(src if case == "no actor" else out) in err[0], err
     assert src.read_bytes() == before and not (tmp_path / "actor.pt").exists()
+
+
+FRICTION_RECIPE = ROOT / "results" / "learned-grasp-parameters" / "centred-eq9-retry-js3-fric1.2"
+
+
+@pytest.mark.parametrize("seed_dir", sorted(p.name for p in FRICTION_RECIPE.glob("train_seed*")))
+def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids_episodes(seed_dir):
+    """results/learned-grasp-parameters/centred-eq9-retry-js3-fric1.2: each seed trained the recipe's file (its
+    scene's two settings, its prior data, 400 decisions) and was evaluated in that scene on the test grid's
+    episodes, so every paired difference of docs/results/finger-friction.md is on identical episodes."""
+    import yaml
+
+    from multifinger.stats import mean_success, read_records
+
+    seed = int(seed_dir.removeprefix("train_seed"))
+    recipe = yaml.safe_load((ROOT / "configs" / "episode-rlpd-centred-eq9-retry-js3-fric1.2.yaml").read_text())
+    config = json.loads((FRICTION_RECIPE / seed_dir / "config.json").read_text())
+    assert config["seed"] == seed and config["total_steps"] == recipe["total_steps"] == 400
+    assert config["prior_data"] == recipe["prior_data"] == "results/grasp-ceiling/train-retry-js3-fric1.2"
+    assert config["task"]["scene"]["gripper"]["lateral_friction"] == 1.2
+    assert config["task"]["scene"]["gripper"]["joint_speed_radps"] == 3.0
+    assert config["task"]["episode_action"]["attempts"] == 2
+    ev = FRICTION_RECIPE / f"eval_seed{seed}"
+    spec = json.loads((ev / "meta.json").read_text())["spec"]
+    assert spec["policy_kwargs"]["checkpoint"] == f"runs/retry-js3-fric/seed{seed}/final.pt"
+    assert spec["task_overrides"]["scene.gripper.lateral_friction"] == 1.2
+    records = read_records(ev / "episodes.jsonl")
+    grid = read_records(ROOT / "results" / "grasp-ceiling" / "test-js3-fric1.2" / "variants" / "synergy" / "episodes.jsonl")
+    key = lambda rs: sorted((r["object_id"], r["repeat"], r["seed"]) for r in rs)  # noqa: E731
+    assert key(records) == key(grid) and len(records) == 500
+    assert json.loads((ev / "summary.json").read_text())["mean_success"] == mean_success(records)
