@@ -193,9 +193,9 @@ COMMITTED = Path(__file__).resolve().parents[1] / "results"
 
 def _episode_keys(path) -> list[tuple]:
     """(object, repeat, seed) of every record of an evaluation's episodes.jsonl, sorted."""
-    from multifinger.stats import read_records
+    from multifinger.stats import episode_key, read_records
 
-    return sorted((r["object_id"], r["repeat"], r["seed"]) for r in read_records(path))
+    return sorted(map(episode_key, read_records(path)))
 
 
 def _variant_spec(grid: str, variant: str, settings: dict | None = None):
@@ -206,11 +206,14 @@ def _variant_spec(grid: str, variant: str, settings: dict | None = None):
                         map_overrides=g.task_overrides(), settings=settings)
 
 
+JS3 = {"scene.gripper.joint_speed_radps": 3.0}  # the scene of servo-speed.md
+FRICTION = {**JS3, "scene.gripper.lateral_friction": 1.2}  # the scene of finger-friction.md
+
+
 @pytest.mark.parametrize("run, grid, repeats, settings", [
     ("test-x5", "default", 5, None), ("train-x5", "default", 5, None),
     ("train-longer-closes", "longer-closes", 2, None),
-    ("test-js3", "default", 5, {"scene.gripper.joint_speed_radps": 3.0}),
-    ("test-js3-fric1.2", "default", 5, {"scene.gripper.joint_speed_radps": 3.0, "scene.gripper.lateral_friction": 1.2})])
+    ("test-js3", "default", 5, JS3), ("test-js3-fric1.2", "default", 5, FRICTION)])
 def test_committed_full_protocol_summary_is_its_records(tmp_path, run, grid, repeats, settings):
     """results/grasp-ceiling/<run>: the summary (synergy, best fixed, ceiling, held-out choice) is what the
     committed per-variant records give, and every variant ran with the run's settings."""
@@ -275,42 +278,31 @@ def test_committed_lower_minimum_height_runs_are_the_protocol_episodes(policy):
         _episode_keys(COMMITTED / "grasp-ceiling" / "test-x5" / "variants" / policy / "episodes.jsonl")
 
 
-# committed runs at 3 rad/s -> (their grid, the same grid's run in the shipped scene)
-FASTER_SERVO_RUNS = {"test-js3": ("default", "test-x5"), "train-js3": ("default", "train-split"),
-                     "test-retry-js3": ("retry", "test-retry")}
+# committed runs in another scene -> (their grid, the scene's settings, the same grid's run whose episodes they ran)
+SCENE_RUNS = {"test-js3": ("default", JS3, "test-x5"), "train-js3": ("default", JS3, "train-split"),
+              "test-retry-js3": ("retry", JS3, "test-retry"),
+              "test-js3-fric1.2": ("default", FRICTION, "test-js3"),
+              "train-retry-js3-fric1.2": ("retry", FRICTION, "train-retry-js3"),
+              "test-retry-js3-fric1.2": ("retry", FRICTION, "test-retry-js3")}
 
 
-@pytest.mark.parametrize("split, variant", [("test-js3", v.name) for v in GRIDS["default"].variants] +
+@pytest.mark.parametrize("run, variant", [("test-js3", v.name) for v in GRIDS["default"].variants] +
                          [("train-js3", "synergy"), ("train-js3", "F0.4-0.2_2s_axis"),
                           ("test-retry-js3", "synergy"), ("test-retry-js3", "F0.4_reach6_2s"),
-                          ("test-retry-js3", "F0.4_2s_grasp1")])
-def test_committed_faster_servo_runs_are_the_grid_variants_in_that_scene(split, variant):
-    """results/grasp-ceiling/*-js3: grid variants with the finger servos at 3 rad/s, the spec of
-    ``multifinger ceiling --set scene.gripper.joint_speed_radps=3.0``, on the episodes of the 1 rad/s grid."""
-    src = COMMITTED / "grasp-ceiling" / split / "variants" / variant
+                          ("test-retry-js3", "F0.4_2s_grasp1")]
+                         + [("test-js3-fric1.2", v.name) for v in GRIDS["default"].variants]
+                         + [("train-retry-js3-fric1.2", v.name) for v in GRIDS["retry"].variants]
+                         + [("test-retry-js3-fric1.2", v) for v in ("synergy", "F0.4_reach6_2s")])
+def test_committed_runs_in_another_scene_are_the_grid_variants_on_the_paired_runs_episodes(run, variant):
+    """results/grasp-ceiling/*-js3 (finger servos at 3 rad/s) and *-js3-fric1.2 (and finger friction 1.2): grid
+    variants with the spec of ``multifinger ceiling --set ...`` with the scene's settings, on the episodes (same
+    objects, repetitions and seeds) of the same grid in the scene they are compared with, so that the two scenes
+    are paired episode by episode."""
+    src = COMMITTED / "grasp-ceiling" / run / "variants" / variant
     spec = json.loads((src / "meta.json").read_text())["spec"]
-    grid, same_scene_shipped = FASTER_SERVO_RUNS[split]
-    expected = _variant_spec(grid, variant, {"scene.gripper.joint_speed_radps": 3.0})
+    grid, settings, paired = SCENE_RUNS[run]
+    expected = _variant_spec(grid, variant, settings)
     assert spec["task_overrides"] == expected.task_overrides
     assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))  # as meta.json stores it
     assert _episode_keys(src / "episodes.jsonl") == \
-        _episode_keys(COMMITTED / "grasp-ceiling" / same_scene_shipped / "variants" / "synergy" / "episodes.jsonl")
-
-
-FRICTION = {"scene.gripper.joint_speed_radps": 3.0, "scene.gripper.lateral_friction": 1.2}
-
-
-@pytest.mark.parametrize("run, grid, variant", [("test-js3-fric1.2", "default", v.name) for v in GRIDS["default"].variants]
-                         + [("train-retry-js3-fric1.2", "retry", v.name) for v in GRIDS["retry"].variants]
-                         + [("test-retry-js3-fric1.2", "retry", v) for v in ("synergy", "F0.4_reach6_2s")])
-def test_committed_friction_runs_are_the_grid_variants_on_the_faster_servo_runs_episodes(run, grid, variant):
-    """results/grasp-ceiling/*-js3-fric1.2: grid variants with 3 rad/s servos and finger friction 1.2, the spec of
-    ``multifinger ceiling --set ...`` with those two settings, on the episodes (same objects, repetitions and
-    seeds) of the same grid at friction 0.8, so that the two scenes are paired episode by episode."""
-    src = COMMITTED / "grasp-ceiling" / run / "variants" / variant
-    spec = json.loads((src / "meta.json").read_text())["spec"]
-    expected = _variant_spec(grid, variant, FRICTION)
-    assert spec["task_overrides"] == expected.task_overrides
-    assert spec["policy_kwargs"] == json.loads(json.dumps(expected.policy_kwargs))
-    assert _episode_keys(src / "episodes.jsonl") == _episode_keys(
-        COMMITTED / "grasp-ceiling" / run.replace("-fric1.2", "") / "variants" / variant / "episodes.jsonl")
+        _episode_keys(COMMITTED / "grasp-ceiling" / paired / "variants" / "synergy" / "episodes.jsonl")

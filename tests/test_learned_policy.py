@@ -179,7 +179,7 @@ def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids
     episodes, so every paired difference of docs/results/finger-friction.md is on identical episodes."""
     import yaml
 
-    from multifinger.stats import mean_success, read_records
+    from multifinger.stats import episode_key, mean_success, read_records
 
     seed = int(seed_dir.removeprefix("train_seed"))
     recipe = yaml.safe_load((ROOT / "configs" / "episode-rlpd-centred-eq9-retry-js3-fric1.2.yaml").read_text())
@@ -195,6 +195,5 @@ def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids
     assert spec["task_overrides"]["scene.gripper.lateral_friction"] == 1.2
     records = read_records(ev / "episodes.jsonl")
     grid = read_records(ROOT / "results" / "grasp-ceiling" / "test-js3-fric1.2" / "variants" / "synergy" / "episodes.jsonl")
-    key = lambda rs: sorted((r["object_id"], r["repeat"], r["seed"]) for r in rs)  # noqa: E731
-    assert key(records) == key(grid) and len(records) == 500
+    assert sorted(map(episode_key, records)) == sorted(map(episode_key, grid)) and len(records) == 500
     assert json.loads((ev / "summary.json").read_text())["mean_success"] == mean_success(records)

@@ -638,12 +638,13 @@ def test_contact_settings_reach_every_finger_link(scene) -> None:
         info = [pb.getDynamicsInfo(s.robot, link, physicsClientId=s.client) for link in links]
         return np.array([(d[1], d[7], d[8], d[9]) for d in info])  # lateral, spinning friction, damping, stiffness
 
-    assert len(dynamics(scene)) == 4 * (scene.config.gripper.segments_per_finger + 1) + 1
-    np.testing.assert_array_equal(dynamics(scene), [[0.8, 0.0, -1.0, -1.0]] * len(dynamics(scene)))
+    shipped = dynamics(scene)
+    assert len(shipped) == 4 * (scene.config.gripper.segments_per_finger + 1) + 1
+    np.testing.assert_array_equal(shipped, [[0.8, 0.0, -1.0, -1.0]] * len(shipped))
     cfg = scene.config
     soft = GraspScene(dataclasses.replace(cfg, gripper=dataclasses.replace(
         cfg.gripper, spinning_friction_m=0.004, contact_stiffness_npm=2000.0, contact_damping_nspm=30.0)))
     try:
-        np.testing.assert_allclose(dynamics(soft), [[0.8, 0.004, 30.0, 2000.0]] * len(dynamics(soft)))
+        np.testing.assert_allclose(dynamics(soft), [[0.8, 0.004, 30.0, 2000.0]] * len(shipped))
     finally:
         soft.close()
