@@ -2,8 +2,9 @@
 
 ``--recipe`` names the recipe (docs/results/learned-grasp-parameters.md): the best one of the shipped scene,
 ``episode-rlpd-centred-eq9`` (the default), the synergy-centred ``episode-rlpd``, or the two-attempt recipe
-with 3 rad/s finger servos, ``episode-rlpd-centred-eq9-retry-js3`` (docs/results/servo-speed.md), whose
-differences are taken against the synergy of its own scene.  Each row trains the
+with 3 rad/s finger servos, ``episode-rlpd-centred-eq9-retry-js3`` (docs/results/servo-speed.md), or that recipe with finger friction 1.2,
+``episode-rlpd-centred-eq9-retry-js3-fric1.2`` (docs/results/finger-friction.md), whose
+differences are taken against the synergy of their own scene.  Each row trains the
 recipe with a few ``--set`` changes, one seed, the paper's budget of 400 training episodes, then evaluates the
 policy on the protocol's episodes (``--repeats`` repetitions of every test object; the same episodes as the
 synergy's) and tabulates success and the paired differences against the synergy and against the full recipe
@@ -117,6 +118,20 @@ RECIPES: dict[str, Recipe] = {
                               ("task.scene.gripper.joint_speed_radps=1.0", "prior_data=results/grasp-ceiling/train-retry"),
                               "learned-grasp-parameters/centred-eq9-retry"),
     }, synergy="grasp-ceiling/test-js3/variants/synergy"),
+    # the same recipe with finger friction 1.2 (docs/results/finger-friction.md); its synergy is that scene's
+    "episode-rlpd-centred-eq9-retry-js3-fric1.2": Recipe("learned-grasp-parameters/centred-eq9-retry-js3-fric1.2", {
+        **COMMON,
+        "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
+        "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)",
+                               UNCENTRED),
+        "one-attempt": Row("the second attempt (one decision per episode, prior data without re-grasps)",
+                           ("task.episode_action.attempts=1", "prior_data=results/grasp-ceiling/train-js3-fric1.2")),
+        "paper-friction": Row("the finger friction 1.2 (the paper's 0.8 and its prior data: "
+                              "episode-rlpd-centred-eq9-retry-js3; its episodes are of the other scene)",
+                              ("task.scene.gripper.lateral_friction=0.8",
+                               "prior_data=results/grasp-ceiling/train-retry-js3"),
+                              "learned-grasp-parameters/centred-eq9-retry-js3"),
+    }, synergy="grasp-ceiling/test-js3-fric1.2/variants/synergy"),
 }
 
 
