@@ -283,6 +283,7 @@ SCENE_RUNS = {"test-js3": ("default", JS3, "test-x5"), "train-js3": ("default", 
               "test-retry-js3": ("retry", JS3, "test-retry"),
               "test-js3-fric1.2": ("default", FRICTION, "test-js3"),
               "train-retry-js3-fric1.2": ("retry", FRICTION, "train-retry-js3"),
+              "train-js3-fric1.2": ("default", FRICTION, "train-js3"),
               "test-retry-js3-fric1.2": ("retry", FRICTION, "test-retry-js3")}
 
 
@@ -292,7 +293,8 @@ SCENE_RUNS = {"test-js3": ("default", JS3, "test-x5"), "train-js3": ("default", 
                           ("test-retry-js3", "F0.4_2s_grasp1")]
                          + [("test-js3-fric1.2", v.name) for v in GRIDS["default"].variants]
                          + [("train-retry-js3-fric1.2", v.name) for v in GRIDS["retry"].variants]
-                         + [("test-retry-js3-fric1.2", v) for v in ("synergy", "F0.4_reach6_2s")])
+                         + [("train-js3-fric1.2", v.name) for v in GRIDS["default"].variants]
+                         + [("test-retry-js3-fric1.2", v) for v in ("synergy", "F0.4_reach6_2s", "F0.4")])
 def test_committed_runs_in_another_scene_are_the_grid_variants_on_the_paired_runs_episodes(run, variant):
     """results/grasp-ceiling/*-js3 (finger servos at 3 rad/s) and *-js3-fric1.2 (and finger friction 1.2): grid
     variants with the spec of ``multifinger ceiling --set ...`` with the scene's settings, on the episodes (same

@@ -169,29 +169,37 @@ def test_export_actor_refuses_what_is_no_training_run_in_one_line(case, tmp_path
     assert src.read_bytes() == before and not (tmp_path / "actor.pt").exists()
 
 
-FRICTION_RECIPE = ROOT / "results" / "learned-grasp-parameters" / "centred-eq9-retry-js3-fric1.2"
+# the committed recipes of the finger-friction scene: results folder -> (its recipe file, its runs' folder)
+FRICTION_RECIPES = {"centred-eq9-retry-js3-fric1.2": ("episode-rlpd-centred-eq9-retry-js3-fric1.2", "retry-js3-fric"),
+                    "trainbest-eq9-retry-js3-fric1.2": ("episode-rlpd-trainbest-eq9-retry-js3-fric1.2", "retry-tb")}
+FRICTION_RUNS = [(name, p.name) for name in FRICTION_RECIPES
+                 for p in sorted((ROOT / "results" / "learned-grasp-parameters" / name).glob("train_seed*"))]
 
 
-@pytest.mark.parametrize("seed_dir", sorted(p.name for p in FRICTION_RECIPE.glob("train_seed*")))
-def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids_episodes(seed_dir):
-    """results/learned-grasp-parameters/centred-eq9-retry-js3-fric1.2: each seed trained the recipe's file (its
-    scene's two settings, its prior data, 400 decisions) and was evaluated in that scene on the test grid's
+@pytest.mark.parametrize("name, seed_dir", FRICTION_RUNS, ids=[f"{n}:{s}" for n, s in FRICTION_RUNS])
+def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids_episodes(name, seed_dir):
+    """results/learned-grasp-parameters/*-js3-fric1.2: each seed trained its recipe's file (its scene's two
+    settings, its prior data, its centre, 400 decisions) and was evaluated in that scene on the test grid's
     episodes, so every paired difference of docs/results/finger-friction.md is on identical episodes."""
     import yaml
 
     from multifinger.stats import episode_key, mean_success, read_records
 
+    recipe_file, runs = FRICTION_RECIPES[name]
+    folder = ROOT / "results" / "learned-grasp-parameters" / name
     seed = int(seed_dir.removeprefix("train_seed"))
-    recipe = yaml.safe_load((ROOT / "configs" / "episode-rlpd-centred-eq9-retry-js3-fric1.2.yaml").read_text())
-    config = json.loads((FRICTION_RECIPE / seed_dir / "config.json").read_text())
+    recipe = yaml.safe_load((ROOT / "configs" / f"{recipe_file}.yaml").read_text())
+    config = json.loads((folder / seed_dir / "config.json").read_text())
     assert config["seed"] == seed and config["total_steps"] == recipe["total_steps"] == 400
     assert config["prior_data"] == recipe["prior_data"] == "results/grasp-ceiling/train-retry-js3-fric1.2"
     assert config["task"]["scene"]["gripper"]["lateral_friction"] == 1.2
     assert config["task"]["scene"]["gripper"]["joint_speed_radps"] == 3.0
     assert config["task"]["episode_action"]["attempts"] == 2
-    ev = FRICTION_RECIPE / f"eval_seed{seed}"
+    centre = recipe["task"]["episode_action"]["centre_commands_rad"]
+    assert config["task"]["episode_action"]["centre_commands_rad"] == centre
+    ev = folder / f"eval_seed{seed}"
     spec = json.loads((ev / "meta.json").read_text())["spec"]
-    assert spec["policy_kwargs"]["checkpoint"] == f"runs/retry-js3-fric/seed{seed}/final.pt"
+    assert spec["policy_kwargs"]["checkpoint"] == f"runs/{runs}/seed{seed}/final.pt"
     assert spec["task_overrides"]["scene.gripper.lateral_friction"] == 1.2
     records = read_records(ev / "episodes.jsonl")
     grid = read_records(ROOT / "results" / "grasp-ceiling" / "test-js3-fric1.2" / "variants" / "synergy" / "episodes.jsonl")
