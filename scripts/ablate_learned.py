@@ -121,6 +121,8 @@ RECIPES: dict[str, Recipe] = {
     # the same recipe with finger friction 1.2 (docs/results/finger-friction.md); its synergy is that scene's
     "episode-rlpd-centred-eq9-retry-js3-fric1.2": Recipe("learned-grasp-parameters/centred-eq9-retry-js3-fric1.2", {
         **COMMON,
+        "no-prior-data": Row(COMMON["no-prior-data"].removed + " (seed 0 of episode-online-centred-eq9-retry-js3-fric1.2)",
+                             COMMON["no-prior-data"].settings, "learned-grasp-parameters/online-centred-eq9-retry-js3-fric1.2"),
         "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
         "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)",
                                UNCENTRED),

@@ -41,6 +41,9 @@ PRIOR_DATA_MOVED = {"runs/ceiling-train": "results/grasp-ceiling/train-split"}
 # the rows of the two-attempt recipe at 3 rad/s: the recipe (seed 0), the five rows trained for its ablation, and the
 # two rows that read other committed runs
 ABLATED_JS3_ROWS = 1 + 5 + 2
+# the rows of the same recipe with finger friction 1.2: the recipe (seed 0), the three rows trained for its ablation,
+# and the two that read committed runs (the recipe without prior data, the recipe at friction 0.8)
+ABLATED_FRICTION_ROWS = 1 + 3 + 2
 COMMITTED = [(r, n) for r, n in ROWS if ablate.RECIPES[r].rows[n].committed is not None]
 
 
@@ -62,6 +65,9 @@ def test_a_committed_row_is_the_run_its_settings_train(recipe, row, tmp_path):
      "| prior data (online data only, same budget) | 39.0 | [33.4, 44.6] | +6.0 [+1.0, +11.0] | -4.0 [-9.0, +1.0] | 1,428 |"),
     ("episode-rlpd-centred-eq9-retry-js3", "ablation-centred-eq9-retry-js3", 2, ABLATED_JS3_ROWS,
      "| prior data (online data only, same budget) | 60.5 | [53.0, 68.0] | +12.0 [+4.5, +19.0] | -9.5 [-16.0, -3.0] | 1,646 |"),
+    ("episode-rlpd-centred-eq9-retry-js3-fric1.2", "ablation-centred-eq9-retry-js3-fric1.2", 2, ABLATED_FRICTION_ROWS,
+     "| prior data (online data only, same budget) (seed 0 of episode-online-centred-eq9-retry-js3-fric1.2) | 81.5 | "
+     "[75.0, 87.5] | +23.5 [+16.5, +30.5] | +6.0 [+0.5, +11.5] | 1,863 |"),
 ])
 def test_the_committed_table_is_rebuilt_from_the_committed_records(recipe, folder, repeats, rows, line, tmp_path, capsys):
     committed = ROOT / "results" / "learned-grasp-parameters" / folder

@@ -169,9 +169,12 @@ def test_export_actor_refuses_what_is_no_training_run_in_one_line(case, tmp_path
     assert src.read_bytes() == before and not (tmp_path / "actor.pt").exists()
 
 
-# the committed recipes of the finger-friction scene: results folder -> (its recipe file, its runs' folder)
+# the committed recipes of the finger-friction scene: results folder -> (its recipe file, its runs' folder; seed 0 of
+# the online recipe is the "no prior data" row of the recipe's ablation, trained and evaluated there)
 FRICTION_RECIPES = {"centred-eq9-retry-js3-fric1.2": ("episode-rlpd-centred-eq9-retry-js3-fric1.2", "retry-js3-fric"),
-                    "trainbest-eq9-retry-js3-fric1.2": ("episode-rlpd-trainbest-eq9-retry-js3-fric1.2", "retry-tb")}
+                    "trainbest-eq9-retry-js3-fric1.2": ("episode-rlpd-trainbest-eq9-retry-js3-fric1.2", "retry-tb"),
+                    "online-centred-eq9-retry-js3-fric1.2": ("episode-online-centred-eq9-retry-js3-fric1.2", "retry-online")}
+ABLATION_RUN = {("online-centred-eq9-retry-js3-fric1.2", 0): "runs/ablation/fric1.2/no-prior-data"}
 FRICTION_RUNS = [(name, p.name) for name in FRICTION_RECIPES
                  for p in sorted((ROOT / "results" / "learned-grasp-parameters" / name).glob("train_seed*"))]
 
@@ -191,7 +194,7 @@ def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids
     recipe = yaml.safe_load((ROOT / "configs" / f"{recipe_file}.yaml").read_text())
     config = json.loads((folder / seed_dir / "config.json").read_text())
     assert config["seed"] == seed and config["total_steps"] == recipe["total_steps"] == 400
-    assert config["prior_data"] == recipe["prior_data"] == "results/grasp-ceiling/train-retry-js3-fric1.2"
+    assert config["prior_data"] == recipe["prior_data"] in ("results/grasp-ceiling/train-retry-js3-fric1.2", None)
     assert config["task"]["scene"]["gripper"]["lateral_friction"] == 1.2
     assert config["task"]["scene"]["gripper"]["joint_speed_radps"] == 3.0
     assert config["task"]["episode_action"]["attempts"] == 2
@@ -199,7 +202,8 @@ def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids
     assert config["task"]["episode_action"]["centre_commands_rad"] == centre
     ev = folder / f"eval_seed{seed}"
     spec = json.loads((ev / "meta.json").read_text())["spec"]
-    assert spec["policy_kwargs"]["checkpoint"] == f"runs/{runs}/seed{seed}/final.pt"
+    run = ABLATION_RUN.get((name, seed), f"runs/{runs}/seed{seed}")
+    assert spec["policy_kwargs"]["checkpoint"].endswith(f"{run}/final.pt")
     assert spec["task_overrides"]["scene.gripper.lateral_friction"] == 1.2
     records = read_records(ev / "episodes.jsonl")
     grid = read_records(ROOT / "results" / "grasp-ceiling" / "test-js3-fric1.2" / "variants" / "synergy" / "episodes.jsonl")
