@@ -71,6 +71,13 @@ COMMON: dict[str, Row] = {
 EQ9 = ("task.reward.w1=5.0", "task.reward.w3=20.0", "task.success_bonus=0.0")
 SUCCESS = ("task.reward.w1=0.0", "task.reward.w3=0.0", "task.success_bonus=1.0")
 UNCENTRED = ("task.episode_action.centre_close_time_s=null", "task.episode_action.centre_commands_rad=null")
+# rows of the two-attempt recipes (3 rad/s, with and without finger friction 1.2) besides the common ones
+TWO_ATTEMPT: dict[str, Row] = {
+    "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
+    "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)", UNCENTRED),
+}
+
+
 @dataclass(frozen=True)
 class Recipe:
     """A recipe's ablation: the committed folder of its seed 0 (under ``results/``), its rows, and the synergy's
@@ -106,9 +113,7 @@ RECIPES: dict[str, Recipe] = {
     # the Eq. 9 recipe's (above): a per-step learner has no second decision to remove
     "episode-rlpd-centred-eq9-retry-js3": Recipe("learned-grasp-parameters/centred-eq9-retry-js3", {
         **COMMON,
-        "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
-        "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)",
-                               UNCENTRED),
+        **TWO_ATTEMPT,
         "one-attempt": Row("the second attempt (one decision per episode, prior data without re-grasps: "
                            "episode-rlpd-centred-eq9-js3)",
                            ("task.episode_action.attempts=1", "prior_data=results/grasp-ceiling/train-js3"),
@@ -123,9 +128,7 @@ RECIPES: dict[str, Recipe] = {
         **COMMON,
         "no-prior-data": Row(COMMON["no-prior-data"].removed + " (seed 0 of episode-online-centred-eq9-retry-js3-fric1.2)",
                              COMMON["no-prior-data"].settings, "learned-grasp-parameters/online-centred-eq9-retry-js3-fric1.2"),
-        "success-reward": Row("Eq. 9's reward (the success of the place instead)", SUCCESS),
-        "synergy-centred": Row("the centring on the train objects' best fixed grasp (a = 0 is the synergy)",
-                               UNCENTRED),
+        **TWO_ATTEMPT,
         "one-attempt": Row("the second attempt (one decision per episode, prior data without re-grasps)",
                            ("task.episode_action.attempts=1", "prior_data=results/grasp-ceiling/train-js3-fric1.2")),
         "paper-friction": Row("the finger friction 1.2 (the paper's 0.8 and its prior data: "

@@ -175,8 +175,8 @@ FRICTION_RECIPES = {"centred-eq9-retry-js3-fric1.2": ("episode-rlpd-centred-eq9-
                     "trainbest-eq9-retry-js3-fric1.2": ("episode-rlpd-trainbest-eq9-retry-js3-fric1.2", "retry-tb"),
                     "online-centred-eq9-retry-js3-fric1.2": ("episode-online-centred-eq9-retry-js3-fric1.2", "retry-online")}
 ABLATION_RUN = {("online-centred-eq9-retry-js3-fric1.2", 0): "runs/ablation/fric1.2/no-prior-data"}
-FRICTION_RUNS = [(name, p.name) for name in FRICTION_RECIPES
-                 for p in sorted((ROOT / "results" / "learned-grasp-parameters" / name).glob("train_seed*"))]
+LEARNED = ROOT / "results" / "learned-grasp-parameters"
+FRICTION_RUNS = [(name, p.name) for name in FRICTION_RECIPES for p in sorted((LEARNED / name).glob("train_seed*"))]
 
 
 @pytest.mark.parametrize("name, seed_dir", FRICTION_RUNS, ids=[f"{n}:{s}" for n, s in FRICTION_RUNS])
@@ -189,7 +189,7 @@ def test_committed_friction_recipe_runs_are_the_recipe_in_its_scene_on_the_grids
     from multifinger.stats import episode_key, mean_success, read_records
 
     recipe_file, runs = FRICTION_RECIPES[name]
-    folder = ROOT / "results" / "learned-grasp-parameters" / name
+    folder = LEARNED / name
     seed = int(seed_dir.removeprefix("train_seed"))
     recipe = yaml.safe_load((ROOT / "configs" / f"{recipe_file}.yaml").read_text())
     config = json.loads((folder / seed_dir / "config.json").read_text())
